@@ -1,0 +1,9 @@
+"""Errors of the fuzzy engine's inputs and rule files."""
+from __future__ import annotations
+
+
+class FuzzyInputError(ValueError):
+    """An input the Touchability system cannot score (NaN, inf, negative size) or a malformed rule file.
+
+    The message names the target (its id or index) and the field.
+    """

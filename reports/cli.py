@@ -1,0 +1,56 @@
+"""The `touchability` command line: one subcommand per module in reports/commands/.
+
+Each command is a dataclass whose field docstrings are its `--help`; its `run()` returns the exit code.
+Command modules import only light things at top level so that `touchability --help` stays fast; the heavy
+libraries (OpenCV, Open3D, pycolmap, scikit-fuzzy) are imported inside `run()`.
+
+Exit codes: 0 success, 1 some work failed (a batch with a broken dataset), 2 bad input or usage.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+import tyro
+
+# name -> "module:attribute". The attribute is a command dataclass (or an Annotated union of them for a
+# command with sub-actions). Add a line here when a command lands.
+COMMANDS: dict[str, str] = {
+}
+
+
+def _input_error_types() -> tuple[type[BaseException], ...]:
+    """The exceptions that mean 'the user's input is wrong' (exit 2, one clear line, no traceback)."""
+    from datasets.errors import DatasetError
+    from fuzzy.errors import FuzzyInputError
+    from pipeline.errors import PipelineError
+
+    return (DatasetError, FuzzyInputError, PipelineError)
+
+
+def _load(spec: str):
+    module_name, attribute = spec.split(":")
+    return getattr(importlib.import_module(module_name), attribute)
+
+
+def main(argv: list[str] | None = None) -> int:
+    commands = {name: _load(spec) for name, spec in COMMANDS.items()}
+    command = tyro.extras.subcommand_cli_from_dict(
+        commands,
+        prog="touchability",
+        description="Which rocks can the rover's arm touch? Reconstruct, segment, size and rank science targets.",
+        args=argv,
+    )
+    try:
+        code = command.run()
+    except _input_error_types() as error:
+        print(f"touchability: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("touchability: interrupted", file=sys.stderr)
+        return 130
+    return int(code or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per `touchability` subcommand (see reports/cli.py)."""
