@@ -57,10 +57,10 @@ test-slow: $(RENDERED_STAMP)
 	$(PY) -m pytest -m slow -q
 
 bench: $(RENDERED_STAMP)
-	$(PY) -m reports.bench --out reports/bench
+	$(PY) -m reports.benchmarks --out reports/out/bench
 
 datasets-full: $(STAMP)
 	$(PY) -m datasets.download_middlebury --out datasets/middlebury2014_full
 
 clean:
-	rm -rf $(VENV) reports/out reports/bench datasets/rendered
+	rm -rf $(VENV) reports/out datasets/rendered

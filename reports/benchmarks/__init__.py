@@ -1,0 +1,9 @@
+"""Benchmarks behind `make bench`: one module per topic, each with `run() -> dict` of measured figures.
+
+`python -m reports.benchmarks --out DIR [--only NAME ...]` writes DIR/<topic>.json for each and DIR/summary.csv.
+Speed goals are compared side by side in one run (ratios), because shared machines are noisy.
+"""
+
+# topic -> module under reports.benchmarks. Add a line when a benchmark lands.
+TOPICS: dict[str, str] = {
+}
