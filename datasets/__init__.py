@@ -3,5 +3,6 @@
 Imports nothing of the project's other packages.
 """
 from datasets.errors import DatasetError
+from datasets.model import ArmConfig, Dataset, Intrinsics, ScienceEntry, TruthRock
 
-__all__ = ["DatasetError"]
+__all__ = ["ArmConfig", "Dataset", "DatasetError", "Intrinsics", "ScienceEntry", "TruthRock"]

@@ -1,0 +1,117 @@
+"""The typed form of a dataset (what `datasets.load` returns). Frames and units: datasets/README.md."""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics in pixels, OpenCV convention (pixel centres at integer coordinates)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """The arm: its reach and where it sits relative to the cameras."""
+
+    reach_m: float
+    T_arm_from_camera: np.ndarray
+    """4x4 rigid transform, p_arm = T @ p_camera (homogeneous, metres), of the left / reference camera."""
+    T_arm_from_world: np.ndarray | None = None
+    """4x4, for a multi-view model with known world poses."""
+
+
+@dataclass(frozen=True)
+class ScienceEntry:
+    pixel: tuple[int, int]
+    """(u, v) in the dataset's left / reference image, on the rock."""
+    sv: float
+    """Science value score, 0..9999 (KSTIS)."""
+
+
+@dataclass(frozen=True)
+class TruthRock:
+    """Ground truth of one rendered rock (truth.json)."""
+
+    id: int
+    pixel: tuple[int, int]
+    centroid_arm_m: np.ndarray
+    length_m: float
+    width_m: float
+    height_m: float
+    footprint_area_m2: float
+    sv: float
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """One dataset folder: a stereo pair (kind 'stereo') or a multi-view set (kind 'colmap')."""
+
+    name: str
+    kind: Literal["stereo", "colmap"]
+    root: Path
+    """The folder holding dataset.toml."""
+    intrinsics: Intrinsics | None
+    image_size: tuple[int, int]
+    """(width, height) of the left / reference image."""
+    # stereo
+    left: Path | None = None
+    right: Path | None = None
+    baseline_m: float | None = None
+    doffs: float = 0.0
+    rectified: bool = True
+    """False: a raw pair, rectified from feature matches, results approximate."""
+    calibration: Path | None = None
+    """OpenCV FileStorage with K1 D1 K2 D2 R T: the pipeline rectifies."""
+    min_disparity: int | None = None
+    num_disparities: int | None = None
+    # colmap
+    images: tuple[Path, ...] = ()
+    reference_image: Path | None = None
+    baseline_image: Path | None = None
+    model: Path | None = None
+    # both
+    arm: ArmConfig | None = None
+    """None: reconstruct and segment, score nothing."""
+    science: tuple[ScienceEntry, ...] = ()
+    truth: tuple[TruthRock, ...] | None = None
+    labels: Path | None = None
+    """Rendered scenes: labels.png, uint16 rock id per pixel (0 = not a rock)."""
+    disparity_true: Path | None = None
+    """Rendered scenes: disparity_true.pfm; Middlebury: disp0GT.pfm."""
+    mask_nonoccluded: Path | None = None
+    """Middlebury: mask0nocc.png."""
+    extra: dict = field(default_factory=dict)
+    """Optional fields a dataset.toml may add (kept as read)."""
+
+    @property
+    def toml_path(self) -> Path:
+        return self.root / "dataset.toml"
+
+    def input_files(self) -> list[Path]:
+        files = [self.toml_path, self.left, self.right, self.calibration, *self.images]
+        return [Path(f) for f in files if f is not None and Path(f).is_file()]
+
+    def fingerprint(self) -> str:
+        """sha256 over dataset.toml and every input file: unchanged inputs give the same value."""
+        digest = hashlib.sha256()
+        files = self.input_files()
+        if self.model is not None and Path(self.model).is_dir():
+            files += sorted(p for p in Path(self.model).rglob("*") if p.is_file())
+        for path in files:
+            digest.update(str(path.relative_to(self.root) if path.is_relative_to(self.root) else path).encode())
+            digest.update(path.read_bytes())
+        return digest.hexdigest()

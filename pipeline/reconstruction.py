@@ -1,0 +1,65 @@
+"""What reconstruction hands to the rest of the pipeline: the reference image, its disparity and 3-D points."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from datasets.model import Dataset, Intrinsics
+
+
+def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply a 4x4 rigid transform to points of shape (..., 3); NaN stays NaN."""
+    points = np.asarray(points)
+    return (points @ T[:3, :3].T + T[:3, 3]).astype(points.dtype, copy=False)
+
+
+@dataclass
+class Reconstruction:
+    """A reconstructed scene, in the frame of `left` (the reference image the disparity belongs to)."""
+
+    dataset: Dataset
+    left: np.ndarray
+    """uint8 RGB (H, W, 3): the reference image the disparity is in (rectified, if rectified here)."""
+    right: np.ndarray | None
+    """uint8 RGB rectified right image (stereo), which the five-point matching reads; None for multi-view."""
+    intrinsics: Intrinsics
+    """Of `left`, after rectification."""
+    baseline_m: float | None
+    doffs: float
+    disparity: np.ndarray
+    """float32 (H, W), NaN where there is no estimate."""
+    points_camera: np.ndarray
+    """float32 (H, W, 3) in the `left` camera frame (x right, y down, z forward), NaN where no estimate."""
+    T_arm_from_camera: np.ndarray | None
+    """4x4 of the `left` camera (any rectification rotation folded in); None when the dataset has no [arm]."""
+    approximate: bool = False
+    """True when the geometry rests on nominal parameters (a raw pair rectified from feature matches)."""
+    notes: list[str] = field(default_factory=list)
+    left_from_dataset_H: np.ndarray | None = None
+    """3x3 homography taking the dataset's left-image pixels to `left` pixels; None means identity."""
+
+    def to_left_pixels(self, uv: np.ndarray) -> np.ndarray:
+        """Dataset left-image pixels (N, 2) -> pixels of `left` (the identity unless we rectified)."""
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        if self.left_from_dataset_H is None:
+            return uv
+        homogeneous = np.c_[uv, np.ones(len(uv))] @ self.left_from_dataset_H.T
+        return homogeneous[:, :2] / homogeneous[:, 2:3]
+
+    def points_arm(self) -> np.ndarray:
+        """(H, W, 3) float32 in the arm frame, NaN where there is no estimate."""
+        if self.T_arm_from_camera is None:
+            raise ValueError(f"{self.dataset.name}: the dataset has no [arm] section, so there is no arm frame")
+        return transform_points(self.T_arm_from_camera, self.points_camera)
+
+    def cloud(self):
+        """A coloured Open3D point cloud of every pixel with an estimate (arm frame; camera frame without [arm])."""
+        import open3d as o3d
+
+        points = self.points_arm() if self.T_arm_from_camera is not None else self.points_camera
+        valid = np.isfinite(points).all(axis=2)
+        cloud = o3d.geometry.PointCloud()
+        cloud.points = o3d.utility.Vector3dVector(points[valid].astype(np.float64))
+        cloud.colors = o3d.utility.Vector3dVector(self.left[valid].astype(np.float64) / 255.0)
+        return cloud
