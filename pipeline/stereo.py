@@ -1,0 +1,252 @@
+"""Dense disparity for a rectified stereo pair: OpenCV SGBM, then what plain SGBM leaves undone.
+
+Plain SGBM (`plain_sgbm`, the baseline of `make bench`) leaves three kinds of hole: pixels it rejects
+(uniqueness, its own left-right check, speckles), occlusions, and the left border, where a left pixel's
+match would lie left of the right image and SGBM gives up on `num_disparities` columns. `compute_disparity`:
+
+1. matches on colour (SGBM's cost sums the channels: three times the evidence of grey);
+2. pads both images left and right by the search range, so every column of the original image gets the
+   full search range; a match that falls off the right image lands on replicated border pixels, which the
+   left-right check then rejects instead of SGBM silently dropping the columns;
+3. keeps a measured disparity only where the left and the right matcher agree within `lr_tolerance` px
+   (SGBM's quadratic sub-pixel interpolation, 1/16 px) and removes speckles (small islands that disagree
+   with their surroundings by more than 2 px);
+4. fills every rejected pixel from the edge-aware weighted-least-squares filter of cv2.ximgproc (guided by
+   the left image, with its confidence from the left-right disagreement), so holes take the disparity of
+   the surface they most resemble, and reports that confidence (0 for filled pixels far from evidence);
+5. for a wide search range (near rocks at hundreds of pixels) matches the near field at half resolution
+   and only the far field, which needs every pixel of disparity precision, at full resolution.
+
+All steps are whole-array OpenCV / NumPy operations: no Python loop over pixels.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from pipeline.errors import PipelineError
+
+# Above this many disparity levels, the near field is matched at half resolution (see `compute_disparity`).
+FULL_RESOLUTION_LEVELS = 128
+
+
+@dataclass
+class StereoResult:
+    """A disparity map with what is known about each pixel of it."""
+
+    disparity: np.ndarray
+    """float32 (H, W) in px of the left image; NaN where there is no estimate."""
+    confidence: np.ndarray
+    """float32 (H, W) in 0..1: 1 = the left and right matchers agree; near 0 = filled far from any evidence."""
+    measured: np.ndarray
+    """bool (H, W): the disparity was measured (left-right consistent), not filled."""
+    notes: list[str]
+
+
+def _round16(n: int) -> int:
+    return max(16, int(math.ceil(n / 16.0)) * 16)
+
+
+def _check_pair(left: np.ndarray, right: np.ndarray) -> None:
+    if left is None or right is None:
+        raise PipelineError("stereo pair: an image is missing")
+    if left.shape != right.shape:
+        raise PipelineError(
+            f"stereo pair: the left image is {left.shape[1]}x{left.shape[0]} and the right "
+            f"{right.shape[1]}x{right.shape[0]}; a rectified pair must have the same size")
+    if left.ndim not in (2, 3) or left.shape[0] < 8 or left.shape[1] < 8:
+        raise PipelineError(f"stereo pair: images of shape {left.shape} are too small or not images")
+
+
+def _gray(image: np.ndarray) -> np.ndarray:
+    return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+
+
+def plain_sgbm(left: np.ndarray, right: np.ndarray, min_disparity: int = 0, num_disparities: int = 64) -> np.ndarray:
+    """The baseline: OpenCV SGBM exactly as configured in issue 4, on grey images; NaN where it gives nothing.
+
+    Mode SGBM_3WAY, block 5, P1 = 8*25, P2 = 32*25, uniqueness 10, speckle window 100 and range 2,
+    disp12MaxDiff 1; `num_disparities` rounded up to a multiple of 16.
+    """
+    _check_pair(left, right)
+    matcher = cv2.StereoSGBM_create(
+        minDisparity=int(min_disparity), numDisparities=_round16(int(num_disparities)), blockSize=5,
+        P1=8 * 25, P2=32 * 25, disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    raw = matcher.compute(_gray(left), _gray(right))
+    disparity = raw.astype(np.float32) / 16.0
+    disparity[raw < (int(min_disparity) * 16)] = np.nan  # SGBM writes (minDisparity - 1) * 16 where invalid
+    return disparity
+
+
+def _left_right_consistent(disp_left16: np.ndarray, disp_right16: np.ndarray, min_disparity: int,
+                           tolerance: float) -> np.ndarray:
+    """Left disparity (float px) where the right map, sampled at the matched column, agrees; NaN elsewhere."""
+    left = disp_left16.astype(np.float32) / 16.0
+    right = -disp_right16.astype(np.float32) / 16.0  # the right matcher reports negative disparities
+    height, width = left.shape
+    valid = disp_left16 >= min_disparity * 16
+    columns = np.arange(width, dtype=np.int32)[None, :] - np.rint(left).astype(np.int32)
+    inside = (columns >= 0) & (columns < width)
+    back = np.take_along_axis(right, np.clip(columns, 0, width - 1), axis=1)
+    ok = valid & inside & (np.abs(back - left) <= tolerance)
+    return np.where(ok, left, np.nan).astype(np.float32)
+
+
+def _remove_speckles(disparity: np.ndarray, max_speckle_size: int, max_difference_px: float) -> np.ndarray:
+    if max_speckle_size <= 0:
+        return disparity
+    scaled = np.where(np.isfinite(disparity), np.rint(disparity * 16.0), -16).astype(np.int16)
+    cv2.filterSpeckles(scaled, -16, max_speckle_size, int(round(max_difference_px * 16)))
+    return np.where(scaled == -16, np.nan, disparity).astype(np.float32)
+
+
+def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_disparities: int, *,
+                  block_size: int, lr_tolerance: float, wls_lambda: float, wls_sigma: float,
+                  speckle_fraction: float, fill: bool) -> StereoResult:
+    import cv2.ximgproc as ximgproc
+
+    height, width = left.shape[:2]
+    channels = 1 if left.ndim == 2 else left.shape[2]
+    num_disparities = _round16(num_disparities)
+    pad = max(abs(min_disparity), abs(min_disparity + num_disparities)) + block_size
+    padded_left = cv2.copyMakeBorder(left, 0, 0, pad, pad, cv2.BORDER_REPLICATE)
+    padded_right = cv2.copyMakeBorder(right, 0, 0, pad, pad, cv2.BORDER_REPLICATE)
+    area = block_size * block_size * channels
+    # Our own left-right check and speckle filter replace SGBM's, which would punch holes before the fill.
+    matcher = cv2.StereoSGBM_create(
+        minDisparity=int(min_disparity), numDisparities=num_disparities, blockSize=block_size,
+        P1=8 * area, P2=32 * area, disp12MaxDiff=-1, uniquenessRatio=0, speckleWindowSize=0,
+        preFilterCap=63, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    right_matcher = ximgproc.createRightMatcher(matcher)
+    disp_left = matcher.compute(padded_left, padded_right)
+    disp_right = right_matcher.compute(padded_right, padded_left)
+
+    measured = _left_right_consistent(disp_left, disp_right, min_disparity, lr_tolerance)[:, pad:pad + width]
+    speckle = int(round(speckle_fraction * height * width))
+    measured = _remove_speckles(measured, speckle, 2.0)
+    is_measured = np.isfinite(measured)
+    notes: list[str] = []
+    if not fill:
+        confidence = is_measured.astype(np.float32)
+        return StereoResult(measured, confidence, is_measured, notes)
+
+    wls = ximgproc.createDisparityWLSFilter(matcher)
+    wls.setLambda(float(wls_lambda))
+    wls.setSigmaColor(float(wls_sigma))
+    filtered = wls.filter(disp_left, padded_left, disparity_map_right=disp_right, right_view=padded_right)
+    filled = filtered[:, pad:pad + width].astype(np.float32) / 16.0
+    confidence = wls.getConfidenceMap()[:, pad:pad + width].astype(np.float32) / 255.0
+    # The filter smooths what was measured; keep the measurements, take the filter only in the holes.
+    disparity = np.where(is_measured, measured, filled).astype(np.float32)
+    disparity[disparity < min_disparity - 0.5] = np.nan
+    confidence = np.where(is_measured, np.maximum(confidence, 0.5), np.minimum(confidence, 0.5)).astype(np.float32)
+    filled_fraction = float(np.mean(~is_measured))
+    notes.append(f"{100 * filled_fraction:.1f} % of pixels filled by the WLS filter (no consistent match)")
+    return StereoResult(disparity, confidence, is_measured, notes)
+
+
+def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparity: int = 0,
+                               num_disparities: int = 64, *, block_size: int = 3, lr_tolerance: float = 1.0,
+                               wls_lambda: float = 8000.0, wls_sigma: float = 1.5,
+                               speckle_fraction: float = 100 / 350_000, fill: bool = True,
+                               full_resolution_levels: int = FULL_RESOLUTION_LEVELS) -> StereoResult:
+    """`compute_disparity` with the confidence and the measured mask (see the module docstring).
+
+    left, right: a rectified pair, uint8 RGB (H, W, 3) or grey (H, W), the same size.
+    min_disparity, num_disparities: the search range in px (num rounded up to a multiple of 16).
+    full_resolution_levels: a wider range is searched coarse-to-fine: the whole range at half resolution,
+    the first `full_resolution_levels` disparities (the far field) at full resolution.
+    """
+    _check_pair(left, right)
+    if num_disparities <= 0:
+        raise PipelineError(f"stereo: num_disparities must be positive, got {num_disparities}")
+    left = np.ascontiguousarray(left)
+    right = np.ascontiguousarray(right)
+    options = dict(block_size=block_size, lr_tolerance=lr_tolerance, wls_lambda=wls_lambda, wls_sigma=wls_sigma,
+                   speckle_fraction=speckle_fraction, fill=fill)
+    num_disparities = _round16(num_disparities)
+    if num_disparities <= full_resolution_levels or min(left.shape[:2]) < 64:
+        return _single_scale(left, right, min_disparity, num_disparities, **options)
+
+    height, width = left.shape[:2]
+    half = (width // 2, height // 2)
+    small_left = cv2.resize(left, half, interpolation=cv2.INTER_AREA)
+    small_right = cv2.resize(right, half, interpolation=cv2.INTER_AREA)
+    coarse_min = int(math.floor(min_disparity / 2))
+    coarse = _single_scale(small_left, small_right, coarse_min,
+                           _round16(int(math.ceil((min_disparity + num_disparities) / 2)) - coarse_min + 1),
+                           **options)
+    upsampled = cv2.resize(coarse.disparity * 2.0, (width, height), interpolation=cv2.INTER_NEAREST)
+    coarse_conf = cv2.resize(coarse.confidence, (width, height), interpolation=cv2.INTER_NEAREST)
+    coarse_measured = cv2.resize(coarse.measured.astype(np.uint8), (width, height),
+                                 interpolation=cv2.INTER_NEAREST).astype(bool)
+    fine = _single_scale(left, right, min_disparity, full_resolution_levels, **options)
+    # The fine search only reaches min + full_resolution_levels; trust it where the coarse map says the
+    # surface lies comfortably inside that range.
+    limit = min_disparity + full_resolution_levels - 4
+    use_fine = np.isfinite(fine.disparity) & ((upsampled < limit) | ~np.isfinite(upsampled))
+    use_fine &= fine.disparity < limit
+    disparity = np.where(use_fine, fine.disparity, upsampled).astype(np.float32)
+    confidence = np.where(use_fine, fine.confidence, coarse_conf).astype(np.float32)
+    measured = np.where(use_fine, fine.measured, coarse_measured)
+    notes = [f"coarse-to-fine: {100 * float(np.mean(~use_fine)):.1f} % of pixels from the half-resolution "
+             f"search (disparity >= {limit} px)"] + fine.notes
+    return StereoResult(disparity, confidence, measured, notes)
+
+
+def compute_disparity(left: np.ndarray, right: np.ndarray, min_disparity: int = 0, num_disparities: int = 64,
+                      **options) -> np.ndarray:
+    """float32 (H, W) disparity of the left image of a rectified pair, NaN where there is no estimate.
+
+    With the default `fill=True` every pixel inside the search range gets an estimate (holes filled by the
+    WLS filter); `fill=False` leaves only the left-right consistent, speckle-free measurements.
+    """
+    return compute_disparity_detailed(left, right, min_disparity, num_disparities, **options).disparity
+
+
+def disparity_from_depth(depth_m: float, fx: float, baseline_m: float, doffs: float = 0.0) -> float:
+    """d = fx * baseline / z - doffs."""
+    return fx * baseline_m / depth_m - doffs
+
+
+def disparity_range(dataset, image_size: tuple[int, int] | None = None, *, max_rock_height_m: float = 0.5,
+                    margin: float = 1.15) -> tuple[int, int, str]:
+    """(min_disparity, num_disparities, why) for a dataset: its [stereo] override, else from the geometry.
+
+    Geometry: with an arm and a ground height (`ground_z_arm_m` in the dataset or the arm frame's Z = 0
+    plane otherwise) the nearest thing the camera can see is where the bottom image corners' rays meet
+    a plane `max_rock_height_m` above the ground; its disparity, times a margin, is the top of the range.
+    Without the geometry the range is a quarter of the image width (what MiddEval3-like scenes need).
+    """
+    width, height = image_size or dataset.image_size
+    if dataset.num_disparities:
+        low = int(dataset.min_disparity or 0)
+        return low, _round16(int(dataset.num_disparities)), "from the dataset's [stereo] section"
+    intrinsics = dataset.intrinsics
+    baseline = dataset.baseline_m
+    doffs = float(dataset.doffs or 0.0)
+    if intrinsics is not None and baseline and dataset.arm is not None:
+        T = np.asarray(dataset.arm.T_arm_from_camera, dtype=np.float64)
+        ground_z = float(dataset.extra.get("ground_z_arm_m", 0.0)) if isinstance(dataset.extra, dict) else 0.0
+        plane_z = ground_z + max_rock_height_m
+        origin = T[:3, 3]
+        if origin[2] > plane_z + 0.05:
+            u = np.array([0.0, width - 1.0, width / 2.0, 0.0, width - 1.0])
+            v = np.array([height - 1.0] * 3 + [height * 0.75] * 2)
+            rays_cam = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy,
+                                 np.ones_like(u)], axis=1)
+            rays_arm = rays_cam @ T[:3, :3].T
+            down = rays_arm[:, 2] < -1e-6
+            if down.any():
+                t = (plane_z - origin[2]) / rays_arm[down, 2]  # depth along each ray, in camera z units
+                nearest_z = float(np.min(t))
+                top = disparity_from_depth(nearest_z, intrinsics.fx, baseline, doffs) * margin
+                top = min(top, width * 0.9)
+                return 0, _round16(int(math.ceil(top))), (
+                    f"from the geometry: nearest surface {nearest_z:.2f} m (ground at arm z = {ground_z:.2f} m, "
+                    f"rocks up to {max_rock_height_m} m), fx {intrinsics.fx:.0f} px, baseline {baseline:.3f} m")
+    return 0, _round16(width // 4), "a quarter of the image width (no arm geometry to derive it from)"
