@@ -54,6 +54,8 @@ class TruthRock:
     height_m: float
     footprint_area_m2: float
     sv: float
+    visible_pixels: int = 0
+    """How many pixels of the left / reference image show this rock (0 when unknown)."""
 
 
 @dataclass(frozen=True)
@@ -94,6 +96,10 @@ class Dataset:
     """Rendered scenes: disparity_true.pfm; Middlebury: disp0GT.pfm."""
     mask_nonoccluded: Path | None = None
     """Middlebury: mask0nocc.png."""
+    truth_file: Path | None = None
+    """The truth.json the `truth` rocks were read from."""
+    bounding_box_world_m: np.ndarray | None = None
+    """(2, 3) [min corner, max corner] of the scene's object in the model's world frame (templeRing)."""
     extra: dict = field(default_factory=dict)
     """Optional fields a dataset.toml may add (kept as read)."""
 
