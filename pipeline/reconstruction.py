@@ -38,6 +38,12 @@ class Reconstruction:
     notes: list[str] = field(default_factory=list)
     left_from_dataset_H: np.ndarray | None = None
     """3x3 homography taking the dataset's left-image pixels to `left` pixels; None means identity."""
+    confidence: np.ndarray | None = None
+    """float32 (H, W) 0..1 of the disparity: > 0.5 measured (left-right consistent), <= 0.5 filled; None: unknown."""
+    cloud_points: np.ndarray | None = None
+    """(N, 3) float32 fused multi-view points in the `left` camera frame (multi-view only; None for a pair)."""
+    cloud_colors: np.ndarray | None = None
+    """(N, 3) uint8 RGB of `cloud_points`."""
 
     def to_left_pixels(self, uv: np.ndarray) -> np.ndarray:
         """Dataset left-image pixels (N, 2) -> pixels of `left` (the identity unless we rectified)."""
@@ -54,12 +60,23 @@ class Reconstruction:
         return transform_points(self.T_arm_from_camera, self.points_camera)
 
     def cloud(self):
-        """A coloured Open3D point cloud of every pixel with an estimate (arm frame; camera frame without [arm])."""
+        """A coloured Open3D point cloud (arm frame; camera frame without [arm]).
+
+        A stereo pair: every pixel with an estimate. A multi-view set: the fused cloud of all view pairs.
+        """
         import open3d as o3d
 
-        points = self.points_arm() if self.T_arm_from_camera is not None else self.points_camera
-        valid = np.isfinite(points).all(axis=2)
+        if self.cloud_points is not None:
+            points, colors = self.cloud_points, self.cloud_colors
+            if self.T_arm_from_camera is not None:
+                points = transform_points(self.T_arm_from_camera, points)
+        else:
+            points = self.points_arm() if self.T_arm_from_camera is not None else self.points_camera
+            colors = self.left
+        points = np.asarray(points).reshape(-1, 3)
+        valid = np.isfinite(points).all(axis=1)
         cloud = o3d.geometry.PointCloud()
         cloud.points = o3d.utility.Vector3dVector(points[valid].astype(np.float64))
-        cloud.colors = o3d.utility.Vector3dVector(self.left[valid].astype(np.float64) / 255.0)
+        if colors is not None:
+            cloud.colors = o3d.utility.Vector3dVector(np.asarray(colors).reshape(-1, 3)[valid].astype(np.float64) / 255.0)
         return cloud

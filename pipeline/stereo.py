@@ -11,9 +11,11 @@ match would lie left of the right image and SGBM gives up on `num_disparities` c
 3. keeps a measured disparity only where the left and the right matcher agree within `lr_tolerance` px
    (SGBM's quadratic sub-pixel interpolation, 1/16 px) and removes speckles (small islands that disagree
    with their surroundings by more than 2 px);
-4. fills every rejected pixel from the edge-aware weighted-least-squares filter of cv2.ximgproc (guided by
-   the left image, with its confidence from the left-right disagreement), so holes take the disparity of
-   the surface they most resemble, and reports that confidence (0 for filled pixels far from evidence);
+4. fills rejected pixels from the edge-aware weighted-least-squares filter of cv2.ximgproc (guided by the
+   left image, with its confidence from the left-right disagreement), so holes take the disparity of the
+   surface they most resemble; but only holes that evidence surrounds (a hole of at most 1 % of the image,
+   or within 3 % of the image width of a measurement): deep inside sky or a blank wall, or far into the
+   left border, the filter would only extrapolate, and those pixels stay without an estimate;
 5. for a wide search range (near rocks at hundreds of pixels) matches the near field at half resolution
    and only the far field, which needs every pixel of disparity precision, at full resolution.
 
@@ -40,7 +42,7 @@ class StereoResult:
     disparity: np.ndarray
     """float32 (H, W) in px of the left image; NaN where there is no estimate."""
     confidence: np.ndarray
-    """float32 (H, W) in 0..1: 1 = the left and right matchers agree; near 0 = filled far from any evidence."""
+    """float32 (H, W) in 0..1: > 0.5 measured (left and right agree), <= 0.5 filled (WLS confidence)."""
     measured: np.ndarray
     """bool (H, W): the disparity was measured (left-right consistent), not filled."""
     notes: list[str]
@@ -104,9 +106,20 @@ def _remove_speckles(disparity: np.ndarray, max_speckle_size: int, max_differenc
     return np.where(scaled == -16, np.nan, disparity).astype(np.float32)
 
 
+def _fillable_holes(measured: np.ndarray, max_hole_fraction: float, max_fill_px: float) -> np.ndarray:
+    """bool (H, W): unmeasured pixels in a hole of at most max_hole_fraction of the image, or near evidence."""
+    holes = (~measured).astype(np.uint8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(holes, connectivity=4)
+    small = stats[:, cv2.CC_STAT_AREA] <= max_hole_fraction * measured.size
+    small[0] = False  # label 0 = the measured pixels
+    distance = cv2.distanceTransform(holes, cv2.DIST_L2, 3)
+    return (~measured) & (small[labels] | (distance <= max_fill_px))
+
+
 def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_disparities: int, *,
                   block_size: int, lr_tolerance: float, wls_lambda: float, wls_sigma: float,
-                  speckle_fraction: float, fill: bool) -> StereoResult:
+                  speckle_fraction: float, fill: bool, max_hole_fraction: float,
+                  max_fill_px: float) -> StereoResult:
     import cv2.ximgproc as ximgproc
 
     height, width = left.shape[:2]
@@ -140,12 +153,17 @@ def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_d
     filtered = wls.filter(disp_left, padded_left, disparity_map_right=disp_right, right_view=padded_right)
     filled = filtered[:, pad:pad + width].astype(np.float32) / 16.0
     confidence = wls.getConfidenceMap()[:, pad:pad + width].astype(np.float32) / 255.0
-    # The filter smooths what was measured; keep the measurements, take the filter only in the holes.
-    disparity = np.where(is_measured, measured, filled).astype(np.float32)
-    disparity[disparity < min_disparity - 0.5] = np.nan
+    # The filter smooths what was measured; keep the measurements, take the filter only in the holes,
+    # and only in holes that evidence surrounds: a small hole, or a rim of a large one (sky, a blank
+    # wall, the left border) within `max_fill_px` of a measurement. Deep inside a large hole the filter
+    # only extrapolates, so those pixels stay without an estimate.
+    fillable = _fillable_holes(is_measured, max_hole_fraction, max_fill_px)
+    in_range = (filled >= min_disparity - 0.5) & (filled <= min_disparity + num_disparities)
+    disparity = np.where(is_measured, measured, np.where(fillable & in_range, filled, np.nan)).astype(np.float32)
     confidence = np.where(is_measured, np.maximum(confidence, 0.5), np.minimum(confidence, 0.5)).astype(np.float32)
-    filled_fraction = float(np.mean(~is_measured))
-    notes.append(f"{100 * filled_fraction:.1f} % of pixels filled by the WLS filter (no consistent match)")
+    filled_fraction = float(np.mean(~is_measured & np.isfinite(disparity)))
+    notes.append(f"{100 * filled_fraction:.1f} % of pixels filled by the WLS filter (no consistent match), "
+                 f"{100 * float(np.mean(np.isnan(disparity))):.1f} % left without an estimate")
     return StereoResult(disparity, confidence, is_measured, notes)
 
 
@@ -153,6 +171,7 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
                                num_disparities: int = 64, *, block_size: int = 3, lr_tolerance: float = 1.0,
                                wls_lambda: float = 8000.0, wls_sigma: float = 1.5,
                                speckle_fraction: float = 100 / 350_000, fill: bool = True,
+                               max_hole_fraction: float = 0.01, max_fill_fraction: float = 0.03,
                                full_resolution_levels: int = FULL_RESOLUTION_LEVELS) -> StereoResult:
     """`compute_disparity` with the confidence and the measured mask (see the module docstring).
 
@@ -167,7 +186,8 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     left = np.ascontiguousarray(left)
     right = np.ascontiguousarray(right)
     options = dict(block_size=block_size, lr_tolerance=lr_tolerance, wls_lambda=wls_lambda, wls_sigma=wls_sigma,
-                   speckle_fraction=speckle_fraction, fill=fill)
+                   speckle_fraction=speckle_fraction, fill=fill, max_hole_fraction=max_hole_fraction,
+                   max_fill_px=max_fill_fraction * left.shape[1])
     num_disparities = _round16(num_disparities)
     if num_disparities <= full_resolution_levels or min(left.shape[:2]) < 64:
         return _single_scale(left, right, min_disparity, num_disparities, **options)
@@ -177,9 +197,10 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     small_left = cv2.resize(left, half, interpolation=cv2.INTER_AREA)
     small_right = cv2.resize(right, half, interpolation=cv2.INTER_AREA)
     coarse_min = int(math.floor(min_disparity / 2))
+    coarse_options = {**options, "max_fill_px": options["max_fill_px"] / 2}
     coarse = _single_scale(small_left, small_right, coarse_min,
                            _round16(int(math.ceil((min_disparity + num_disparities) / 2)) - coarse_min + 1),
-                           **options)
+                           **coarse_options)
     upsampled = cv2.resize(coarse.disparity * 2.0, (width, height), interpolation=cv2.INTER_NEAREST)
     coarse_conf = cv2.resize(coarse.confidence, (width, height), interpolation=cv2.INTER_NEAREST)
     coarse_measured = cv2.resize(coarse.measured.astype(np.uint8), (width, height),
@@ -193,7 +214,8 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     disparity = np.where(use_fine, fine.disparity, upsampled).astype(np.float32)
     confidence = np.where(use_fine, fine.confidence, coarse_conf).astype(np.float32)
     measured = np.where(use_fine, fine.measured, coarse_measured)
-    notes = [f"coarse-to-fine: {100 * float(np.mean(~use_fine)):.1f} % of pixels from the half-resolution "
+    from_coarse = float(np.mean(~use_fine & np.isfinite(upsampled)))
+    notes = [f"coarse-to-fine: {100 * from_coarse:.1f} % of pixels from the half-resolution "
              f"search (disparity >= {limit} px)"] + fine.notes
     return StereoResult(disparity, confidence, measured, notes)
 
@@ -202,8 +224,8 @@ def compute_disparity(left: np.ndarray, right: np.ndarray, min_disparity: int = 
                       **options) -> np.ndarray:
     """float32 (H, W) disparity of the left image of a rectified pair, NaN where there is no estimate.
 
-    With the default `fill=True` every pixel inside the search range gets an estimate (holes filled by the
-    WLS filter); `fill=False` leaves only the left-right consistent, speckle-free measurements.
+    With the default `fill=True` holes that evidence surrounds are filled by the WLS filter; `fill=False`
+    leaves only the left-right consistent, speckle-free measurements.
     """
     return compute_disparity_detailed(left, right, min_disparity, num_disparities, **options).disparity
 
@@ -213,40 +235,46 @@ def disparity_from_depth(depth_m: float, fx: float, baseline_m: float, doffs: fl
     return fx * baseline_m / depth_m - doffs
 
 
-def disparity_range(dataset, image_size: tuple[int, int] | None = None, *, max_rock_height_m: float = 0.5,
-                    margin: float = 1.15) -> tuple[int, int, str]:
-    """(min_disparity, num_disparities, why) for a dataset: its [stereo] override, else from the geometry.
+def disparity_range(dataset, *, intrinsics=None, baseline_m: float | None = None,
+                    T_arm_from_camera: np.ndarray | None = None, image_size: tuple[int, int] | None = None,
+                    max_rock_height_m: float = 0.3, margin: float = 1.15) -> tuple[int, int, str]:
+    """(min_disparity, num_disparities, why): the dataset's [stereo] override, else from the geometry.
 
-    Geometry: with an arm and a ground height (`ground_z_arm_m` in the dataset or the arm frame's Z = 0
-    plane otherwise) the nearest thing the camera can see is where the bottom image corners' rays meet
-    a plane `max_rock_height_m` above the ground; its disparity, times a margin, is the top of the range.
-    Without the geometry the range is a quarter of the image width (what MiddEval3-like scenes need).
+    The camera arguments default to the dataset's; pass those of the rectified pair when rectified here.
+    Geometry: the nearest thing the camera sees is where the rays of the bottom image corners meet a plane
+    `max_rock_height_m` above the ground (rock tops); its disparity times `margin` tops the range. The
+    ground is at arm-frame Z = `ground_z_arm_m` of the dataset's [terrain] table when given, else at
+    the shoulder's height (Z = 0), which overstates how near the ground is: a wider search, never a
+    lost rock. Without an arm the range is a quarter of the image width.
     """
     width, height = image_size or dataset.image_size
     if dataset.num_disparities:
         low = int(dataset.min_disparity or 0)
         return low, _round16(int(dataset.num_disparities)), "from the dataset's [stereo] section"
-    intrinsics = dataset.intrinsics
-    baseline = dataset.baseline_m
+    intrinsics = intrinsics or dataset.intrinsics
+    baseline = baseline_m or dataset.baseline_m
     doffs = float(dataset.doffs or 0.0)
-    if intrinsics is not None and baseline and dataset.arm is not None:
-        T = np.asarray(dataset.arm.T_arm_from_camera, dtype=np.float64)
-        ground_z = float(dataset.extra.get("ground_z_arm_m", 0.0)) if isinstance(dataset.extra, dict) else 0.0
+    T = T_arm_from_camera if T_arm_from_camera is not None else (
+        dataset.arm.T_arm_from_camera if dataset.arm is not None else None)
+    if intrinsics is not None and baseline and T is not None:
+        T = np.asarray(T, dtype=np.float64)
+        terrain = dataset.extra.get("terrain", {}) if isinstance(dataset.extra, dict) else {}
+        ground_z = float(terrain.get("ground_z_arm_m", 0.0)) if isinstance(terrain, dict) else 0.0
         plane_z = ground_z + max_rock_height_m
         origin = T[:3, 3]
         if origin[2] > plane_z + 0.05:
-            u = np.array([0.0, width - 1.0, width / 2.0, 0.0, width - 1.0])
-            v = np.array([height - 1.0] * 3 + [height * 0.75] * 2)
+            u = np.array([0.0, width - 1.0, width / 2.0])
+            v = np.full(3, height - 1.0)
             rays_cam = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy,
                                  np.ones_like(u)], axis=1)
             rays_arm = rays_cam @ T[:3, :3].T
             down = rays_arm[:, 2] < -1e-6
             if down.any():
-                t = (plane_z - origin[2]) / rays_arm[down, 2]  # depth along each ray, in camera z units
-                nearest_z = float(np.min(t))
+                nearest_z = float(np.min((plane_z - origin[2]) / rays_arm[down, 2]))  # camera z of the hit
                 top = disparity_from_depth(nearest_z, intrinsics.fx, baseline, doffs) * margin
-                top = min(top, width * 0.9)
+                top = float(np.clip(top, 16, width * 0.9))
                 return 0, _round16(int(math.ceil(top))), (
-                    f"from the geometry: nearest surface {nearest_z:.2f} m (ground at arm z = {ground_z:.2f} m, "
-                    f"rocks up to {max_rock_height_m} m), fx {intrinsics.fx:.0f} px, baseline {baseline:.3f} m")
+                    f"from the geometry: nearest surface at depth {nearest_z:.2f} m (ground at arm z = "
+                    f"{ground_z:.2f} m, rocks up to {max_rock_height_m} m), fx {intrinsics.fx:.0f} px, "
+                    f"baseline {baseline:.3f} m")
     return 0, _round16(width // 4), "a quarter of the image width (no arm geometry to derive it from)"

@@ -1,0 +1,96 @@
+"""The reconstruction stage: a dataset in, a `Reconstruction` (disparity, 3-D points, camera) out.
+
+    from datasets import load
+    from pipeline.reconstruct import reconstruct
+    rec = reconstruct(load("datasets/middlebury2014_Q/Teddy"))
+    rec.disparity, rec.points_camera, rec.cloud()
+
+kind = "stereo": rectify (from the calibration file, from feature matches for a raw pair, or not at all),
+dense disparity (pipeline.stereo), points (pipeline.cloud). kind = "colmap": pipeline.multiview.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from datasets import Dataset, read_image
+from pipeline.cloud import points_from_disparity
+from pipeline.errors import PipelineError
+from pipeline.reconstruction import Reconstruction, transform_points  # noqa: F401  (re-exported)
+from pipeline.stereo import compute_disparity_detailed, disparity_range
+
+__all__ = ["Reconstruction", "reconstruct", "reconstruct_stereo"]
+
+
+def _rigid(R: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R
+    return T
+
+
+def reconstruct(dataset: Dataset, progress: Callable[[str], None] | None = None) -> Reconstruction:
+    """Reconstruct one dataset. Raises PipelineError / DatasetError naming what is wrong with the input."""
+    say = progress or (lambda message: None)
+    if dataset.kind == "stereo":
+        return reconstruct_stereo(dataset, say)
+    if dataset.kind == "colmap":
+        from pipeline.multiview import reconstruct_multiview
+
+        return reconstruct_multiview(dataset, say)
+    raise PipelineError(f"{dataset.root}: kind {dataset.kind!r} is neither 'stereo' nor 'colmap'")
+
+
+def reconstruct_stereo(dataset: Dataset, say: Callable[[str], None]) -> Reconstruction:
+    if dataset.left is None or dataset.right is None:
+        raise PipelineError(f"{dataset.root}: a stereo dataset needs [camera] left and right images")
+    say(f"{dataset.name}: reading the pair")
+    left = read_image(dataset.left)
+    right = read_image(dataset.right)
+    if left.shape[:2] != right.shape[:2]:
+        raise PipelineError(
+            f"{dataset.right}: the right image is {right.shape[1]}x{right.shape[0]} but the left image "
+            f"{dataset.left.name} is {left.shape[1]}x{left.shape[0]}; a stereo pair must have one size")
+    notes: list[str] = []
+    approximate = False
+    H = None
+    T_arm = None if dataset.arm is None else np.asarray(dataset.arm.T_arm_from_camera, dtype=np.float64)
+    intrinsics, baseline, doffs = dataset.intrinsics, dataset.baseline_m, float(dataset.doffs or 0.0)
+    if dataset.calibration is not None:
+        from pipeline.rectify import read_calibration, rectify_calibrated
+
+        say(f"{dataset.name}: rectifying from {dataset.calibration.name}")
+        rect = rectify_calibrated(left, right, read_calibration(dataset.calibration))
+    elif not dataset.rectified:
+        from pipeline.rectify import rectify_from_features
+
+        if dataset.intrinsics is None or not dataset.baseline_m:
+            raise PipelineError(f"{dataset.toml_path}: [camera] a raw pair (rectified = false) without a "
+                                "calibration needs nominal fx, cx, cy and baseline_m")
+        say(f"{dataset.name}: rectifying the raw pair from feature matches")
+        rect = rectify_from_features(left, right, dataset.intrinsics, dataset.baseline_m, name=str(dataset.left))
+    else:
+        rect = None
+    if rect is not None:
+        left, right = rect.left, rect.right
+        intrinsics, baseline, doffs, H = rect.intrinsics, rect.baseline_m, 0.0, rect.H_left
+        approximate = rect.approximate
+        notes += rect.notes
+        if T_arm is not None:
+            # p_left = R^T p_rect: fold the rectification rotation into the camera's pose.
+            T_arm = T_arm @ _rigid(rect.R_rect_from_left.T)
+    if intrinsics is None or not baseline:
+        raise PipelineError(f"{dataset.toml_path}: [camera] needs fx, cx, cy and baseline_m (or a calibration)")
+
+    height, width = left.shape[:2]
+    low, count, why = disparity_range(dataset, intrinsics=intrinsics, baseline_m=baseline,
+                                      T_arm_from_camera=T_arm, image_size=(width, height))
+    notes.append(f"disparity search {low}..{low + count} px, {why}")
+    say(f"{dataset.name}: dense stereo ({width}x{height}, {count} disparities)")
+    result = compute_disparity_detailed(left, right, low, count)
+    notes += result.notes
+    points = points_from_disparity(result.disparity, intrinsics, baseline, doffs)
+    return Reconstruction(
+        dataset=dataset, left=left, right=right, intrinsics=intrinsics, baseline_m=float(baseline), doffs=doffs,
+        disparity=result.disparity, points_camera=points, T_arm_from_camera=T_arm, approximate=approximate,
+        notes=notes, left_from_dataset_H=H, confidence=result.confidence)
