@@ -16,6 +16,9 @@ import tyro
 # name -> "module:attribute". The attribute is a command dataclass (or an Annotated union of them for a
 # command with sub-actions). Add a line here when a command lands.
 COMMANDS: dict[str, str] = {
+    "run": "reports.commands.run:Run",
+    "reconstruct": "reports.commands.reconstruct:Reconstruct",
+    "calibrate": "reports.commands.calibrate:Calibrate",
 }
 
 
