@@ -1,0 +1,135 @@
+"""`touchability run`: the whole pipeline over one or many datasets."""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+
+@dataclass
+class Run:
+    """Reconstruct, segment, size and rank the rocks of each DATASET; write DIR/<name>/ (results.json,
+    disparity.pfm, cloud.ply, rocks/<id>.ply, ranked_map.png, report.pdf).
+
+    A folder without dataset.toml is searched for datasets. A dataset whose inputs, settings and code are
+    unchanged since its last results is skipped (--force redoes it). One failing dataset is reported and the
+    rest finish; the exit code is 1 if any failed, 2 for bad options or (with one dataset) a bad dataset.
+    """
+
+    datasets: tyro.conf.Positional[tuple[Path, ...]]
+    """Dataset folders (holding dataset.toml), dataset.toml files, or folders to search for datasets."""
+    out: Annotated[Path, tyro.conf.arg(aliases=["-o"])]
+    """Output folder: one sub-folder per dataset, plus batch.json (and summary.csv/.pdf with --summary)."""
+    workers: int = 1
+    """Datasets run at once, each in its own local process (1: serially in this process)."""
+    scheduler: str | None = None
+    """Address of a Dask distributed scheduler (tcp://HOST:PORT) to run the datasets on; its workers need
+    touchability installed and must see the dataset and output paths. Overrides --workers."""
+    threshold: float = 80.0
+    """A target is touchable when its Touchability Index (%) is above this."""
+    default_sv: float = 0.0
+    """Science value (0..9999) of a rock that no [[science]] entry of the dataset points at."""
+    sizing: Literal["cloud", "five-point"] = "cloud"
+    """Which size the fuzzy system is given: the rock's point-cloud footprint, or the paper's five-point method."""
+    force: bool = False
+    """Redo datasets even when their inputs and settings are unchanged since their last results."""
+    summary: bool = False
+    """Also write DIR/summary.csv (every target of every dataset) and DIR/summary.pdf (studies, tables, failures)."""
+    progress: bool = True
+    """Show progress bars (tqdm) per dataset and stage."""
+
+    def run(self) -> int:
+        from datasets import DatasetError
+
+        from reports.atomic import write_json
+        from reports.batch import run_batch
+        from reports.run import run_dataset
+
+        self._check_options()
+        paths = expand_dataset_paths(self.datasets)
+        if len(paths) == 1:
+            # One dataset: a broken one is an input error (exit 2), caught before any work starts.
+            import datasets
+
+            datasets.load(paths[0])
+        _check_unique_names(paths, DatasetError)
+        settings = {"threshold": self.threshold, "default_sv": self.default_sv, "sizing": self.sizing,
+                    "force": self.force}
+        outcomes = run_batch(paths, self.out, run_dataset, settings, workers=self.workers, scheduler=self.scheduler,
+                             progress=self.progress)
+        write_json(self.out / "batch.json", {"settings": settings, "workers": self.workers,
+                                             "scheduler": self.scheduler,
+                                             "outcomes": [o.to_dict() for o in outcomes]})
+        if self.summary:
+            from reports.summary import write_summary
+
+            write_summary(self.out, outcomes)
+        for outcome in outcomes:
+            if outcome.status == "failed":
+                print(f"{outcome.name}: FAILED: {outcome.error}", file=sys.stderr)
+            else:
+                counts = outcome.summary
+                scored = (f"{counts.get('targets', 0)} targets, {counts.get('touchable', 0)} touchable"
+                          if counts.get("scored", True) else "not scored (no [arm])")
+                print(f"{outcome.name}: {outcome.status} ({scored}) -> {self.out / outcome.name}")
+        failed = sum(o.status == "failed" for o in outcomes)
+        if failed:
+            print(f"touchability: {failed} of {len(outcomes)} datasets failed", file=sys.stderr)
+        return 1 if failed else 0
+
+    def _check_options(self) -> None:
+        from pipeline.errors import PipelineError
+
+        if not self.datasets:
+            raise PipelineError("give at least one DATASET folder")
+        if self.workers < 1:
+            raise PipelineError(f"--workers must be at least 1, got {self.workers}")
+        if not 0.0 <= self.threshold <= 100.0:
+            raise PipelineError(f"--threshold is a percentage (0..100), got {self.threshold}")
+        if not 0.0 <= self.default_sv <= 9999.0:
+            raise PipelineError(f"--default-sv is a science value (0..9999), got {self.default_sv}")
+        if self.scheduler is not None and "://" not in self.scheduler and ":" not in self.scheduler:
+            raise PipelineError(f"--scheduler wants an address like tcp://HOST:PORT, got {self.scheduler!r}")
+        if self.out.exists() and not self.out.is_dir():
+            raise PipelineError(f"--out {self.out} exists and is not a folder")
+
+
+def expand_dataset_paths(paths) -> list[Path]:
+    """Dataset folders from the command line: a dataset.toml's folder, a dataset folder, or every dataset under
+    a folder (datasets.discover). Sorted, each once."""
+    from datasets import DatasetError, discover
+
+    found: list[Path] = []
+    for path in map(Path, paths):
+        if path.is_file() and path.name == "dataset.toml":
+            found.append(path.parent)
+        elif path.is_dir() and (path / "dataset.toml").is_file():
+            found.append(path)
+        elif path.is_dir():
+            under = discover(path)
+            if not under:
+                raise DatasetError(path, None, "no dataset.toml in this folder or under it")
+            found.extend(map(Path, under))
+        else:
+            raise DatasetError(path, None, "no such dataset folder or dataset.toml")
+    unique = sorted({p.resolve(): p for p in found}.values(), key=lambda p: str(p))
+    return unique
+
+
+def _check_unique_names(paths: list[Path], DatasetError) -> None:
+    """Two datasets with one name would write into one output folder: refuse before starting."""
+    import datasets
+
+    seen: dict[str, Path] = {}
+    for path in paths:
+        try:
+            name = datasets.load(path).name
+        except DatasetError:
+            continue  # the batch records it as failed, with this error
+        if name in seen:
+            raise DatasetError(path / "dataset.toml", "name",
+                               f"{name!r} is also the name of {seen[name]}; names must differ (one output folder each)")
+        seen[name] = path

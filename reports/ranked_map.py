@@ -1,0 +1,186 @@
+"""The ranked map, after the paper's Figure 12: a top-down view of the arm frame with every target ranked.
+
+The arm base O is the centre; +Y (the rover heading) points up and +X right, in centimetres. Drawn: the
+reach circle; the six orientation sectors of Figure 7 (very good within +-15 deg of the heading, then good,
+soso, very soso, bad, very bad in 15-degree steps out to +-90 deg, in the paper's colours); the MSL rigid
+workspace (an upright cylinder seen from above: a circle); and each rock as a circle whose diameter is the
+rock's equal-area diameter (sqrt(4 size / pi), true scale, never drawn under 2 % of the view so small rocks
+stay visible), filled with its science value's colour from Table 2's bins, labelled with rank and TIndex.
+The touchable ones (TIndex above the threshold) get a ring.
+
+Input is the results.json dict (reports/results.py), so a map can be redrawn from a finished run.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+# Table 2's science value bins. The paper writes "100-119" and ">120"; 120 itself goes to the top bin.
+SV_EDGES = (20, 40, 60, 80, 100, 120)
+SV_LABELS = ("<20", "20-39", "40-59", "60-79", "80-99", "100-119", "\u2265120")
+# The paper's Table 2 colours did not survive in the text we have; a perceptually ordered map keeps the order
+# of the bins readable (and in grey print).
+SV_COLORMAP = "viridis"
+
+# Figure 7: sector outer angle (deg either side of +Y), name, the paper's colour.
+SECTORS = (
+    (15, "very good", "red"),
+    (30, "good", "turquoise"),
+    (45, "soso", "gold"),
+    (60, "very soso", "green"),
+    (75, "bad", "orange"),
+    (90, "very bad", "hotpink"),
+)
+TOUCHABLE_RING = "black"
+MIN_DIAMETER_FRACTION = 0.02
+
+
+def sv_bin(sv: float) -> int:
+    """Index 0..6 of Table 2's bin for science value `sv`."""
+    return int(np.digitize([float(sv)], SV_EDGES)[0])
+
+
+def sv_colors() -> list:
+    import matplotlib
+
+    cmap = matplotlib.colormaps[SV_COLORMAP].resampled(len(SV_LABELS))
+    return [cmap(i) for i in range(len(SV_LABELS))]
+
+
+def workspace_circle() -> tuple[float, float, float]:
+    """(centre X cm, centre Y cm, radius cm) of the rigid workspace seen from above, from fuzzy's cylinder."""
+    try:
+        from fuzzy import WorkspaceCylinder
+    except ImportError:  # TODO(issue 2): drop once fuzzy.WorkspaceCylinder lands; MSL: 80 cm wide, 105 cm ahead
+        return 0.0, 105.0, 40.0
+    cylinder = WorkspaceCylinder()
+    centre = _cylinder_centre_m(cylinder)
+    return 100.0 * centre[0], 100.0 * centre[1], 100.0 * _cylinder_radius_m(cylinder)
+
+
+def equal_area_diameter_cm(size_cm2: float) -> float:
+    return 2.0 * math.sqrt(max(float(size_cm2), 0.0) / math.pi)
+
+
+def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float, float] | None = None):
+    """Draw the ranked map of one results.json dict into `ax` (a new figure if None); return the figure.
+
+    Artists carry gids for checking: "target-<id>" (the rock's circle), "touchable-<id>" (its ring),
+    "label-<id>", "sector-<name>-<side>", "reach", "rigid-workspace".
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle, Patch, Wedge
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(10, 7.5), layout="constrained")
+    fig = ax.figure
+    reach_m = results.get("arm_reach_m")
+    reach_cm = 100.0 * reach_m if reach_m else None
+    threshold = (results.get("settings") or {}).get("threshold", 80.0)
+    targets = list(results.get("targets") or [])
+    workspace = workspace if workspace is not None else workspace_circle()
+
+    extent = max([reach_cm or 0.0, workspace[1] + workspace[2]]
+                 + [max(abs(100 * t["centroid_arm_m"][0]), abs(100 * t["centroid_arm_m"][1]))
+                    + equal_area_diameter_cm(t["size_cm2"]) for t in targets]) * 1.08
+    extent = extent or 100.0
+    sector_radius = reach_cm or extent / 1.08
+
+    sector_handles = []
+    inner = 0.0
+    for outer, name, colour in SECTORS:
+        for side, sign in (("right", 1), ("left", -1)):
+            # Orientation theta is measured from +Y towards +X; matplotlib's angles run anticlockwise from +X.
+            a, b = sorted((90.0 - sign * inner, 90.0 - sign * outer))
+            ax.add_patch(Wedge((0, 0), sector_radius, a, b, facecolor=colour, alpha=0.13, edgecolor=colour,
+                               linewidth=0.6, gid=f"sector-{name.replace(' ', '-')}-{side}"))
+        sector_handles.append(Patch(facecolor=colour, alpha=0.35, label=f"{name} ({inner:g}\u2013{outer:g}\u00b0)"))
+        inner = outer
+    if reach_cm:
+        ax.add_patch(Circle((0, 0), reach_cm, fill=False, linestyle="--", linewidth=1.2, edgecolor="0.2",
+                            gid="reach"))
+    ax.add_patch(Circle(workspace[:2], workspace[2], fill=False, linewidth=1.5, edgecolor="tab:blue",
+                        linestyle="-.", gid="rigid-workspace"))
+    ax.plot([0], [0], marker="P", markersize=11, color="k", zorder=5)
+    ax.annotate("arm base O", (0, 0), xytext=(6, -14), textcoords="offset points", fontsize=8)
+    ax.annotate("", xy=(0, 0.18 * extent), xytext=(0, 0.02 * extent),
+                arrowprops=dict(arrowstyle="->", color="k", linewidth=1.2))
+    ax.annotate("+Y heading", (0, 0.18 * extent), xytext=(4, 2), textcoords="offset points", fontsize=8)
+
+    colours = sv_colors()
+    min_diameter = MIN_DIAMETER_FRACTION * 2 * extent
+    for target in sorted(targets, key=lambda t: -t["size_cm2"]):  # big ones first, small ones drawn on top
+        x, y = 100.0 * target["centroid_arm_m"][0], 100.0 * target["centroid_arm_m"][1]
+        radius = max(equal_area_diameter_cm(target["size_cm2"]), min_diameter) / 2
+        ax.add_patch(Circle((x, y), radius, facecolor=colours[sv_bin(target["sv"])], edgecolor="k",
+                            linewidth=0.8, zorder=6, gid=f"target-{target['id']}"))
+        if target["touchable"]:
+            ax.add_patch(Circle((x, y), radius * 1.45 + 0.004 * extent, fill=False, edgecolor=TOUCHABLE_RING,
+                                linewidth=2.2, zorder=6, gid=f"touchable-{target['id']}"))
+        text = f"#{target['rank']}  {target['tindex']:.1f}%"
+        ax.text(x + radius * 1.5 + 0.01 * extent, y + radius * 0.3, text, fontsize=8, zorder=7,
+                gid=f"label-{target['id']}", fontweight="bold" if target["touchable"] else "normal",
+                bbox=dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.7))
+
+    ax.set_xlim(-extent, extent)
+    ax.set_ylim(-0.35 * extent, extent)
+    ax.set_aspect("equal")
+    ax.set_xlabel("X (cm, right)")
+    ax.set_ylabel("Y (cm, rover heading)")
+    ax.grid(True, linewidth=0.3, alpha=0.5)
+    touchable = sum(bool(t["touchable"]) for t in targets)
+    title = f"{results.get('dataset', '')}: {len(targets)} targets, {touchable} touchable (TIndex > {threshold:g}%)"
+    if not results.get("scored", True):
+        title = f"{results.get('dataset', '')}: not scored"
+        ax.text(0, 0.5 * extent, results.get("reason") or "", ha="center", va="center", wrap=True, fontsize=10)
+    ax.set_title(title, fontsize=11)
+
+    sv_handles = [Patch(facecolor=c, edgecolor="k", label=f"SV {label}") for c, label in zip(colours, SV_LABELS)]
+    marks = [Line2D([], [], marker="o", linestyle="", markerfacecolor="none", markeredgecolor=TOUCHABLE_RING,
+                    markeredgewidth=2.2, markersize=12, label=f"touchable (> {threshold:g}%)"),
+             Line2D([], [], color="0.2", linestyle="--", label=f"reach {reach_cm:g} cm" if reach_cm else "reach"),
+             Line2D([], [], color="tab:blue", linestyle="-.", label="rigid workspace (MSL)")]
+    first = ax.legend(handles=sv_handles + marks, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
+                      title="science value (Table 2)", title_fontsize=8, frameon=False)
+    ax.add_artist(first)
+    ax.legend(handles=sector_handles, loc="lower left", bbox_to_anchor=(1.01, 0.0), fontsize=8,
+              title="orientation (Fig. 7)", title_fontsize=8, frameon=False)
+    ax.text(0.0, -0.3 * extent, "circle diameter: equal-area diameter of the rock, true scale", fontsize=7,
+            ha="center", color="0.3")
+    return fig
+
+
+def save_ranked_map(results: Mapping, destination, dpi: int = 110) -> None:
+    """Draw and write the map as PNG atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from reports.atomic import atomic_path
+
+    fig = draw_ranked_map(results)
+    try:
+        with atomic_path(destination) as temporary:
+            fig.savefig(temporary, dpi=dpi, metadata={"Software": None})
+    finally:
+        plt.close(fig)
+
+
+def _cylinder_centre_m(cylinder) -> tuple[float, float]:
+    for name in ("centre_arm_m", "center_arm_m", "centre_m", "center_m", "centre", "center"):
+        if hasattr(cylinder, name):
+            value = np.asarray(getattr(cylinder, name), dtype=float)
+            return float(value[0]), float(value[1])
+    raise AttributeError(f"fuzzy.WorkspaceCylinder has no centre attribute: {cylinder!r}")
+
+
+def _cylinder_radius_m(cylinder) -> float:
+    if hasattr(cylinder, "radius_m"):
+        return float(cylinder.radius_m)
+    if hasattr(cylinder, "diameter_m"):
+        return float(cylinder.diameter_m) / 2
+    raise AttributeError(f"fuzzy.WorkspaceCylinder has no radius_m/diameter_m: {cylinder!r}")

@@ -1,0 +1,368 @@
+"""One dataset, end to end: load -> reconstruct -> segment -> measure targets -> score -> write DIR/<name>/.
+
+Outputs in DIR/<name>/ (formats: reports/results.py and README.md):
+  results.json     every target, scored (byte-identical for the same inputs, settings and code)
+  disparity.pfm    the disparity map of the reference image (NaN where there is no estimate)
+  cloud.ply        the coloured point cloud (arm frame; camera frame without [arm])
+  rocks/<id>.ply   each rock's own points
+  ranked_map.png   the ranked map (reports/ranked_map.py)
+  report.pdf       the left image with outlines and five points, the map, the table, the membership functions
+  timings.json     seconds per stage (kept out of results.json so that stays deterministic)
+  fingerprint.json inputs + settings + code: when it matches, the dataset is skipped (written last, so a killed
+                   run is redone)
+Every file is written atomically (reports/atomic.py).
+"""
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from reports.atomic import atomic_path, dumps_json, write_json, write_text
+from reports.results import SCHEMA, clean_number, validate
+
+OUTPUTS = ("results.json", "disparity.pfm", "cloud.ply", "ranked_map.png", "report.pdf")
+FINGERPRINT_FILE = "fingerprint.json"
+# The settings that change results (force and workers only change how the work is done).
+RESULT_SETTINGS = ("threshold", "default_sv", "sizing")
+DEFAULT_SETTINGS = {"threshold": 80.0, "default_sv": 0.0, "sizing": "cloud", "force": False}
+_ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_dataset(path: str, out_root: str, settings: dict, progress: Callable[[str], None] | None = None) -> dict:
+    """The batch job (reports/batch.py): run one dataset folder and write its outputs; return a summary dict."""
+    import datasets
+
+    settings = {**DEFAULT_SETTINGS, **settings}
+    stage = _Stages(progress)
+    stage("load")
+    dataset = datasets.load(path)
+    try:
+        return _run_loaded(dataset, Path(out_root) / dataset.name, settings, stage)
+    except Exception as error:
+        error.dataset_name = dataset.name  # lets the batch file the error under the dataset's own name
+        raise
+
+
+def fingerprint(dataset, settings: dict) -> str:
+    """sha256 of the dataset's inputs, the settings that change results and the project's code."""
+    key = {"inputs": dataset.fingerprint(), "settings": {k: settings[k] for k in RESULT_SETTINGS},
+           "code": code_fingerprint()}
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+
+
+@functools.cache
+def code_fingerprint() -> str:
+    """sha256 over the source of every stage: a code change reruns datasets whose inputs did not change."""
+    digest = hashlib.sha256()
+    files = [p for package in ("datasets", "pipeline", "fuzzy") for p in sorted((_ROOT / package).glob("*.py"))]
+    files += sorted((_ROOT / "fuzzy").glob("*.toml"))
+    files += [_ROOT / "reports" / name for name in ("run.py", "results.py", "ranked_map.py", "report_pdf.py")]
+    for path in files:
+        if path.is_file():
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def is_up_to_date(out_dir: Path, key: str) -> bool:
+    try:
+        stored = json.loads((out_dir / FINGERPRINT_FILE).read_text())
+    except (OSError, ValueError):
+        return False
+    return stored.get("key") == key and all((out_dir / name).is_file() for name in OUTPUTS)
+
+
+@functools.cache
+def touchability_system():
+    """The fuzzy system, built once per process (building the 74-rule system is the slow part)."""
+    from fuzzy import TouchabilitySystem
+
+    return TouchabilitySystem.default()
+
+
+def _run_loaded(dataset, out_dir: Path, settings: dict, stage: "_Stages") -> dict:
+    key = fingerprint(dataset, settings)
+    if not settings.get("force") and is_up_to_date(out_dir, key):
+        stage.done()
+        return {"name": dataset.name, "status": "skipped", "out_dir": str(out_dir), **_counts(out_dir)}
+
+    import open3d as o3d
+
+    from pipeline.reconstruct import reconstruct
+    from pipeline.segment import segment_rocks
+
+    o3d.utility.random.seed(0)  # RANSAC plane fits: the same inputs give the same rocks
+    stage("reconstruct")
+    reconstruction = reconstruct(dataset)
+    stage("segment")
+    segmentation = segment_rocks(reconstruction)
+    stage("measure")
+    targets = []
+    if dataset.arm is not None:
+        from pipeline.targets import measure_targets
+
+        targets = measure_targets(reconstruction, segmentation, default_sv=float(settings["default_sv"]))
+    stage("score")
+    results = build_results(dataset, reconstruction, segmentation, targets, settings)
+    validate(results)
+    stage("write")
+    write_outputs(out_dir, results, reconstruction, segmentation, targets)
+    stage.done()
+    write_json(out_dir / "timings.json", {"seconds": stage.seconds()})
+    write_json(out_dir / FINGERPRINT_FILE, {"key": key, "settings": {k: settings[k] for k in RESULT_SETTINGS}})
+    return {"name": dataset.name, "status": "done", "out_dir": str(out_dir), **_counts(out_dir)}
+
+
+def build_results(dataset, reconstruction, segmentation, targets, settings: dict) -> dict:
+    """The results.json dict (reports/results.py) of one dataset."""
+    notes = list(dict.fromkeys([*reconstruction.notes, *segmentation.notes]))
+    results = {
+        "schema": SCHEMA,
+        "dataset": dataset.name,
+        "arm_reach_m": clean_number(dataset.arm.reach_m) if dataset.arm is not None else None,
+        "scored": dataset.arm is not None,
+        "reason": None if dataset.arm is not None else (
+            "the dataset has no [arm] section, so there is no arm frame: rocks were reconstructed and segmented "
+            "but not measured or scored"),
+        "approximate": bool(reconstruction.approximate),
+        "notes": notes,
+        "settings": {"threshold": float(settings["threshold"]), "default_sv": float(settings["default_sv"]),
+                     "sizing": settings["sizing"]},
+        "versions": versions(),
+        "segments": [_segment_record(rock, reconstruction) for rock in segmentation.rocks],
+        "targets": [],
+    }
+    if dataset.arm is None or not targets:
+        return results
+    truth = _truth_matcher(dataset, reconstruction)
+    pairs = [(_target_record(target, settings["sizing"]), target) for target in targets]
+    unsizable = [record["id"] for record, _ in pairs if record["size_cm2"] is None]
+    if unsizable:
+        results["notes"].append(f"rocks {unsizable} could not be sized by either method and are not scored")
+    records = []
+    for record, target in pairs:
+        if record["size_cm2"] is not None:
+            record["truth"] = truth(target)
+            records.append(record)
+    if not records:
+        return results
+    scores = score_targets(records, reach_cm=100.0 * dataset.arm.reach_m, threshold=float(settings["threshold"]))
+    for record, (tindex, rank, touchable, reason) in zip(records, scores):
+        record.update(tindex=clean_number(tindex, 3), rank=int(rank), touchable=bool(touchable), reason=reason)
+    results["targets"] = sorted(records, key=lambda r: r["rank"])
+    return results
+
+
+def score_targets(records: list[dict], reach_cm: float, threshold: float) -> list[tuple[float, int, bool, str | None]]:
+    """(tindex %, rank, touchable, reason) per record, from the fuzzy system's `score`."""
+    columns = {name: np.array([r[name] for r in records], dtype=float)
+               for name in ("size_cm2", "distance_cm", "orientation_deg", "sv")}
+    result = touchability_system().score(columns["size_cm2"], columns["distance_cm"], columns["orientation_deg"],
+                                         columns["sv"], reach_cm=reach_cm, threshold=threshold,
+                                         ids=[r["id"] for r in records])
+    return _unpack_scores(result, len(records))
+
+
+def _unpack_scores(result, count: int) -> list[tuple[float, int, bool, str | None]]:
+    # fuzzy's score returns per-target records or columns; read either.
+    if isinstance(result, list) or (hasattr(result, "__iter__") and not hasattr(result, "tindex")
+                                   and not isinstance(result, dict)):
+        rows = list(result)
+        return [(float(_get(r, "tindex")), int(_get(r, "rank")), bool(_get(r, "touchable")), _get(r, "reason", None))
+                for r in rows]
+    tindex = np.asarray(_get(result, "tindex"), dtype=float).reshape(-1)
+    rank = np.asarray(_get(result, "rank")).reshape(-1)
+    touchable = np.asarray(_get(result, "touchable")).reshape(-1)
+    reasons = _get(result, "reason", None)
+    reasons = list(reasons) if reasons is not None else [None] * count
+    return [(float(tindex[i]), int(rank[i]), bool(touchable[i]), reasons[i] or None) for i in range(count)]
+
+
+def _get(obj, name, *default):
+    if isinstance(obj, dict):
+        return obj[name] if not default else obj.get(name, default[0])
+    return getattr(obj, name, *default)
+
+
+def versions() -> dict:
+    """Versions of the libraries that decide the numbers (no timestamps, no host names)."""
+    from importlib import metadata
+
+    found = {}
+    for package in ("touchability", "numpy", "opencv-contrib-python-headless", "open3d", "scikit-fuzzy", "pycolmap"):
+        try:
+            found[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            found[package] = None
+    return found
+
+
+def _id(target):
+    value = target.id
+    return int(value) if isinstance(value, (int, np.integer)) else value
+
+
+def _target_record(target, sizing: str) -> dict:
+    five, cloud = clean_number(target.size_five_point_cm2), clean_number(target.size_cloud_cm2)
+    notes = list(getattr(target, "notes", []) or [])
+    method = sizing
+    size = cloud if sizing == "cloud" else five
+    if size is None:  # the chosen method failed for this rock: fall back on the other and say so
+        method = "five-point" if sizing == "cloud" else "cloud"
+        size = five if sizing == "cloud" else cloud
+        if size is not None:
+            notes.append(f"{sizing} sizing failed; scored with the {method} size")
+    return {
+        "id": _id(target),
+        "pixel": [clean_number(v, 1) for v in np.asarray(target.pixel, dtype=float).reshape(2)],
+        "centroid_arm_m": [clean_number(v, 5) for v in np.asarray(target.centroid_arm_m, dtype=float).reshape(3)],
+        "distance_cm": clean_number(target.distance_cm, 3),
+        "orientation_deg": clean_number(target.orientation_deg, 3),
+        "size_cm2": size,
+        "size_method": method,
+        "size_five_point_cm2": five,
+        "size_cloud_cm2": cloud,
+        "length_cm": clean_number(target.length_cm, 3),
+        "width_cm": clean_number(target.width_cm, 3),
+        "height_cm": clean_number(target.height_cm, 3),
+        "sv": clean_number(target.sv, 3),
+        "in_rigid_workspace": bool(target.in_rigid_workspace),
+        "touches_border": bool(getattr(target, "touches_border", False)),
+        "notes": notes,
+        "tindex": None, "rank": None, "touchable": None, "reason": None, "truth": None,
+    }
+
+
+def _segment_record(rock, reconstruction) -> dict:
+    rows, cols = np.nonzero(rock.mask)
+    uv = np.array([[cols.mean(), rows.mean()]]) if len(rows) else np.full((1, 2), np.nan)
+    if reconstruction.left_from_dataset_H is not None and np.isfinite(uv).all():
+        back = np.c_[uv, np.ones(1)] @ np.linalg.inv(reconstruction.left_from_dataset_H).T
+        uv = back[:, :2] / back[:, 2:3]
+    return {"id": _id(rock), "pixel": [clean_number(v, 1) for v in uv[0]], "area_px": int(len(rows)),
+            "touches_border": bool(rock.touches_border)}
+
+
+def _truth_matcher(dataset, reconstruction):
+    """target -> its truth rock's figures (the label under most of its mask), or None without truth."""
+    if not dataset.truth:
+        return lambda target: None
+    by_id = {rock.id: rock for rock in dataset.truth}
+    labels = None
+    if dataset.labels is not None and reconstruction.left_from_dataset_H is None:
+        import cv2
+
+        labels = cv2.imread(str(dataset.labels), cv2.IMREAD_UNCHANGED)
+
+    def match(target):
+        rock = None
+        mask = np.asarray(target.mask, dtype=bool)
+        if labels is not None and labels.shape[:2] == mask.shape:
+            ids, counts = np.unique(labels[mask], return_counts=True)
+            keep = ids != 0
+            if keep.any():
+                rock = by_id.get(int(ids[keep][np.argmax(counts[keep])]))
+        if rock is None:  # nearest truth pixel to the target's pixel
+            pixel = np.asarray(target.pixel, dtype=float)
+            rock = min(dataset.truth, key=lambda r: float(np.hypot(*(np.asarray(r.pixel) - pixel))))
+        centroid = np.asarray(rock.centroid_arm_m, dtype=float)
+        return {"id": int(rock.id), "size_cm2": clean_number(rock.length_m * rock.width_m * 1e4, 3),
+                "footprint_area_cm2": clean_number(rock.footprint_area_m2 * 1e4, 3),
+                "length_cm": clean_number(rock.length_m * 100, 3), "width_cm": clean_number(rock.width_m * 100, 3),
+                "height_cm": clean_number(rock.height_m * 100, 3),
+                "distance_cm": clean_number(float(np.linalg.norm(centroid)) * 100, 3), "sv": clean_number(rock.sv)}
+
+    return match
+
+
+def write_outputs(out_dir: Path, results: dict, reconstruction, segmentation, targets) -> None:
+    """Every output of one dataset, each atomically; results.json before the figures drawn from it."""
+    import open3d as o3d
+
+    from datasets import write_pfm
+    from reports.ranked_map import save_ranked_map
+    from reports.report_pdf import write_report
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out_dir / "disparity.pfm") as temporary:
+        write_pfm(temporary, reconstruction.disparity.astype(np.float32))
+    _write_cloud(out_dir / "cloud.ply", reconstruction.cloud())
+    rocks_dir = out_dir / "rocks"
+    rocks_dir.mkdir(exist_ok=True)
+    kept = set()
+    for rock in segmentation.rocks:
+        cloud = o3d.geometry.PointCloud()
+        cloud.points = o3d.utility.Vector3dVector(np.asarray(rock.points_arm, dtype=np.float64))
+        if rock.colors is not None and len(rock.colors) == len(rock.points_arm):
+            cloud.colors = o3d.utility.Vector3dVector(np.asarray(rock.colors, dtype=np.float64))
+        _write_cloud(rocks_dir / f"{_id(rock)}.ply", cloud)
+        kept.add(f"{_id(rock)}.ply")
+    for stale in rocks_dir.glob("*.ply"):  # rocks of an earlier run that this run did not find
+        if stale.name not in kept:
+            stale.unlink()
+    write_text(out_dir / "results.json", dumps_json(results))
+    save_ranked_map(results, out_dir / "ranked_map.png")
+    write_report(out_dir / "report.pdf", results, reconstruction.left, _overlays(results, segmentation, targets))
+
+
+def _overlays(results: dict, segmentation, targets) -> list[dict]:
+    """What the report draws on the left image: each rock's mask, its five points and its rank."""
+    rank = {t["id"]: t["rank"] for t in results["targets"]}
+    five = {}
+    for target in targets:
+        points = getattr(target, "five_points", None)
+        if points is not None:
+            five[_id(target)] = np.asarray(points.pixels, dtype=float)
+    return [{"id": _id(rock), "mask": rock.mask, "five_points": five.get(_id(rock)), "rank": rank.get(_id(rock))}
+            for rock in segmentation.rocks]
+
+
+def _write_cloud(destination: Path, cloud) -> None:
+    import open3d as o3d
+
+    with atomic_path(destination) as temporary:
+        if not o3d.io.write_point_cloud(str(temporary), cloud, write_ascii=False, compressed=False,
+                                        print_progress=False):
+            raise OSError(f"{destination}: Open3D could not write the point cloud")
+
+
+def _counts(out_dir: Path) -> dict:
+    try:
+        results = json.loads((out_dir / "results.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    targets = results.get("targets", [])
+    return {"targets": len(targets), "touchable": sum(bool(t.get("touchable")) for t in targets),
+            "scored": bool(results.get("scored"))}
+
+
+class _Stages:
+    """Calls progress(stage) and keeps each stage's seconds (for timings.json)."""
+
+    def __init__(self, progress):
+        self._progress = progress
+        self._times: dict[str, float] = {}
+        self._current = None
+        self._started = time.perf_counter()
+
+    def __call__(self, name: str) -> None:
+        now = time.perf_counter()
+        if self._current is not None:
+            self._times[self._current] = round(now - self._started, 4)
+        self._current, self._started = name, now
+        if self._progress is not None:
+            self._progress(name)
+
+    def done(self) -> None:
+        if self._current is not None:
+            self._times[self._current] = round(time.perf_counter() - self._started, 4)
+            self._current = None
+
+    def seconds(self) -> dict:
+        return dict(self._times)

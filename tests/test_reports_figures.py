@@ -1,0 +1,160 @@
+"""The ranked map and report pages, drawn off-screen (Agg) from plain result records and checked on their artists."""
+from __future__ import annotations
+
+import math
+import re
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from matplotlib.patches import Circle, Wedge  # noqa: E402
+
+from reports.ranked_map import SV_LABELS, draw_ranked_map, save_ranked_map, sv_bin, workspace_circle  # noqa: E402
+from reports.report_pdf import TABLE_COLUMNS, draw_left_image, table_rows, write_report  # noqa: E402
+
+# The paper's Table 1 rocks (length, width, SV, orientation, distance) with Table 3's TIndex and rank.
+TABLE1 = [(1, 10, 15, 105, 12, 132, 35.2, 5), (2, 10, 15, 65, -65, 166, 23.8, 7), (3, 10, 15, 35, 50, 111, 22.3, 8),
+          (4, 20, 15, 105, -17, 161, 88.4, 2), (5, 20, 15, 65, -33, 126, 54.1, 4), (6, 20, 15, 35, 72, 151, 18.4, 9),
+          (7, 30, 20, 105, 5, 148, 96.6, 1), (8, 30, 20, 65, 32, 167, 67.5, 3), (9, 30, 20, 35, -46, 112, 34.9, 6)]
+
+
+def table1_results() -> dict:
+    targets = []
+    for rock, length, width, sv, orientation, distance, tindex, rank in TABLE1:
+        theta = math.radians(orientation)
+        targets.append({"id": rock, "centroid_arm_m": [distance / 100 * math.sin(theta), distance / 100 * math.cos(theta), 0.0],
+                        "size_cm2": float(length * width), "size_five_point_cm2": float(length * width),
+                        "size_cloud_cm2": None, "orientation_deg": float(orientation), "distance_cm": float(distance),
+                        "sv": float(sv), "tindex": tindex, "rank": rank, "touchable": tindex > 80,
+                        "in_rigid_workspace": False})
+    return {"dataset": "table1", "arm_reach_m": 2.3, "scored": True, "settings": {"threshold": 80.0, "sizing": "five-point"},
+            "targets": targets}
+
+
+def artists_with_gid(fig, prefix: str) -> list:
+    return [a for a in fig.findobj() if isinstance(a.get_gid(), str) and a.get_gid().startswith(prefix)]
+
+
+def test_one_marker_per_target_at_its_place_and_size():
+    results = table1_results()
+    fig = draw_ranked_map(results)
+    markers = artists_with_gid(fig, "target-")
+    assert sorted(m.get_gid() for m in markers) == sorted(f"target-{i}" for i in range(1, 10))
+    by_id = {m.get_gid(): m for m in markers}
+    for target in results["targets"]:
+        circle = by_id[f"target-{target['id']}"]
+        assert isinstance(circle, Circle)
+        x, y = circle.center
+        assert (x, y) == pytest.approx((100 * target["centroid_arm_m"][0], 100 * target["centroid_arm_m"][1]))
+        # true scale: the diameter is the equal-area diameter (the minimum drawn size is below these rocks)
+        assert 2 * circle.radius == pytest.approx(2 * math.sqrt(target["size_cm2"] / math.pi))
+    # bigger rock, bigger circle
+    assert by_id["target-7"].radius > by_id["target-4"].radius > by_id["target-1"].radius
+    plt.close(fig)
+
+
+def test_touchable_ones_are_ringed_and_every_target_is_labelled_with_rank_and_tindex():
+    fig = draw_ranked_map(table1_results())
+    assert sorted(a.get_gid() for a in artists_with_gid(fig, "touchable-")) == ["touchable-4", "touchable-7"]
+    labels = {a.get_gid(): a.get_text() for a in artists_with_gid(fig, "label-")}
+    assert len(labels) == 9
+    assert labels["label-7"] == "#1  96.6%" and labels["label-6"] == "#9  18.4%"
+    plt.close(fig)
+
+
+def test_sectors_reach_workspace_and_legend():
+    fig = draw_ranked_map(table1_results())
+    sectors = artists_with_gid(fig, "sector-")
+    assert len(sectors) == 12 and all(isinstance(s, Wedge) for s in sectors)
+    very_good_right = next(s for s in sectors if s.get_gid() == "sector-very-good-right")
+    assert (very_good_right.theta1, very_good_right.theta2) == (75.0, 90.0)  # 0..15 deg to the right of +Y
+    very_bad_left = next(s for s in sectors if s.get_gid() == "sector-very-bad-left")
+    assert (very_bad_left.theta1, very_bad_left.theta2) == (165.0, 180.0)
+    assert very_good_right.r == pytest.approx(230.0)
+    reach = artists_with_gid(fig, "reach")[0]
+    assert reach.radius == pytest.approx(230.0) and tuple(reach.center) == (0, 0)
+    workspace = artists_with_gid(fig, "rigid-workspace")[0]
+    assert (*workspace.center, workspace.radius) == pytest.approx(workspace_circle())
+    legend_text = [t.get_text() for legend in fig.axes[0].findobj(matplotlib.legend.Legend) for t in legend.get_texts()]
+    for label in SV_LABELS:
+        assert f"SV {label}" in legend_text
+    assert any(t.startswith("touchable") for t in legend_text)
+    assert any(t.startswith("very good") for t in legend_text) and any(t.startswith("very bad") for t in legend_text)
+    plt.close(fig)
+
+
+@pytest.mark.parametrize(("sv", "expected"), [(0, 0), (19.9, 0), (20, 1), (39, 1), (40, 2), (65, 3), (80, 4),
+                                               (105, 5), (119.5, 5), (120, 6), (9999, 6)])
+def test_sv_bins_follow_table_2(sv, expected):
+    assert sv_bin(sv) == expected
+
+
+def test_sv_colour_follows_the_bin():
+    results = table1_results()
+    fig = draw_ranked_map(results)
+    colours = {a.get_gid(): a.get_facecolor() for a in artists_with_gid(fig, "target-")}
+    assert colours["target-1"] == colours["target-4"] == colours["target-7"]  # all SV 105
+    assert colours["target-1"] != colours["target-2"] != colours["target-3"]
+    plt.close(fig)
+
+
+def test_not_scored_map_says_why_and_draws_no_targets():
+    fig = draw_ranked_map({"dataset": "m", "arm_reach_m": None, "scored": False, "reason": "no [arm] section",
+                           "settings": {"threshold": 80.0}, "targets": []})
+    assert not artists_with_gid(fig, "target-")
+    assert any("no [arm] section" in t.get_text() for t in fig.axes[0].texts)
+    plt.close(fig)
+
+
+def test_saved_map_is_a_png(tmp_path):
+    save_ranked_map(table1_results(), tmp_path / "map.png")
+    assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["map.png"]  # no temporary left behind
+
+
+def test_table_rows_follow_rank_and_mark_missing_values():
+    rows = table_rows(table1_results())
+    columns = [key for key, _, _ in TABLE_COLUMNS]
+    assert [row[columns.index("rank")] for row in rows] == [str(r) for r in range(1, 10)]
+    assert rows[0][columns.index("id")] == "7" and rows[0][columns.index("touchable")] == "yes"
+    assert all(row[columns.index("size_cloud_cm2")] == "-" for row in rows)
+
+
+def test_left_image_draws_outline_five_points_and_rank():
+    image = np.zeros((40, 60, 3), dtype=np.uint8)
+    mask = np.zeros((40, 60), dtype=bool)
+    mask[10:20, 15:35] = True
+    five = np.array([[25, 10], [25, 19], [15, 15], [34, 15], [24.5, 14.5]])
+    fig, ax = plt.subplots()
+    draw_left_image(ax, image, [{"id": 3, "mask": mask, "five_points": five, "rank": 1},
+                                {"id": 4, "mask": np.zeros_like(mask), "five_points": None, "rank": None}])
+    dots = artists_with_gid(fig, "five-points-3")[0]
+    assert np.allclose(np.c_[dots.get_xdata(), dots.get_ydata()], five[:4])
+    assert artists_with_gid(fig, "c0-3")[0].get_xdata()[0] == 24.5
+    assert artists_with_gid(fig, "outline-3")
+    assert [t.get_text() for t in ax.texts] == ["#1"]
+    plt.close(fig)
+
+
+def test_report_pdf_has_every_page(tmp_path):
+    image = np.full((40, 60, 3), 120, dtype=np.uint8)
+    mask = np.zeros((40, 60), dtype=bool)
+    mask[5:15, 5:15] = True
+    membership_pages = []
+
+    def membership():
+        fig = plt.figure()
+        membership_pages.append(fig)
+        return fig
+
+    write_report(tmp_path / "report.pdf", table1_results(), image, [{"id": 7, "mask": mask, "five_points": None, "rank": 1}],
+                 membership=membership)
+    data = (tmp_path / "report.pdf").read_bytes()
+    assert data.startswith(b"%PDF")
+    # image, map, table, membership functions, notes
+    assert len(re.findall(rb"/Type\s*/Page(?![s\w])", data)) == 5
+    assert membership_pages  # the membership page was drawn
