@@ -44,11 +44,13 @@ $(RENDERED_STAMP): $(STAMP) datasets/scenes.toml datasets/render.py
 
 datasets: $(RENDERED_STAMP)
 
+# Every dataset under datasets/ (a folder without dataset.toml is searched); unchanged ones are skipped.
 report: $(RENDERED_STAMP)
-	$(VENV)/bin/touchability batch datasets --out reports/out --workers $(WORKERS)
+	$(VENV)/bin/touchability run datasets --out reports/out --workers $(WORKERS) --summary
 
+QUICK_DATASETS ?= datasets/rendered/bench-stereo-a datasets/middlebury2014_Q/Teddy
 report-quick: $(RENDERED_STAMP)
-	$(VENV)/bin/touchability batch datasets --out reports/out --workers $(WORKERS) --quick
+	$(VENV)/bin/touchability run $(QUICK_DATASETS) --out reports/out/quick --workers $(WORKERS) --summary
 
 test: $(STAMP)
 	$(PY) -m pytest -m "not slow" -n 2 -q
