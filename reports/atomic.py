@@ -30,6 +30,7 @@ def atomic_path(destination: str | Path) -> Iterator[Path]:
     try:
         yield temporary
         _fsync(temporary)
+        os.chmod(temporary, 0o666 & ~_umask())  # mkstemp makes files private; outputs get the usual mode
         os.replace(temporary, destination)
     finally:
         with contextlib.suppress(FileNotFoundError):
@@ -57,6 +58,12 @@ def dumps_json(value) -> str:
 def write_json(destination: str | Path, value) -> Path:
     """Write `value` as JSON atomically (see `dumps_json`)."""
     return write_text(destination, dumps_json(value))
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _fsync(path: Path) -> None:

@@ -171,6 +171,8 @@ def save_ranked_map(results: Mapping, destination, dpi: int = 110) -> None:
 
 
 def _cylinder_centre_m(cylinder) -> tuple[float, float]:
+    if hasattr(cylinder, "centre_ahead_m"):  # fuzzy.WorkspaceCylinder: centre_right_m (+X), centre_ahead_m (+Y)
+        return float(getattr(cylinder, "centre_right_m", 0.0)), float(cylinder.centre_ahead_m)
     for name in ("centre_arm_m", "center_arm_m", "centre_m", "center_m", "centre", "center"):
         if hasattr(cylinder, name):
             value = np.asarray(getattr(cylinder, name), dtype=float)

@@ -37,6 +37,10 @@ _ROOT = Path(__file__).resolve().parents[1]
 def run_dataset(path: str, out_root: str, settings: dict, progress: Callable[[str], None] | None = None) -> dict:
     """The batch job (reports/batch.py): run one dataset folder and write its outputs; return a summary dict."""
     import datasets
+    import open3d  # noqa: F401  (imported before the clock starts: timings.json shows the stages' own work)
+
+    import pipeline.reconstruct  # noqa: F401
+    import pipeline.segment  # noqa: F401
 
     settings = {**DEFAULT_SETTINGS, **settings}
     stage = _Stages(progress)
@@ -115,6 +119,7 @@ def _run_loaded(dataset, out_dir: Path, settings: dict, stage: "_Stages") -> dic
     write_outputs(out_dir, results, reconstruction, segmentation, targets)
     stage.done()
     write_json(out_dir / "timings.json", {"seconds": stage.seconds()})
+    (out_dir / "error.txt").unlink(missing_ok=True)  # the error of an earlier failed run no longer holds
     write_json(out_dir / FINGERPRINT_FILE, {"key": key, "settings": {k: settings[k] for k in RESULT_SETTINGS}})
     return {"name": dataset.name, "status": "done", "out_dir": str(out_dir), **_counts(out_dir)}
 

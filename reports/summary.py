@@ -1,0 +1,253 @@
+"""The batch summary: summary.csv (every target of every dataset) and summary.pdf.
+
+summary.pdf pages: (1) every dataset, its status and counts, failures named with their error; (2) the sizing
+study where truth exists: five-point and point-cloud sizes against the truth (scatter), the error by size
+class and by range and each method's median (numbers from pipeline.study.sizing_study); (3) the paper's
+Tables 1/3 and 4 scored by our fuzzy system beside the published TIndex; (4) the real scenes (Middlebury,
+Navcam, ...: every dataset that is not rendered) with their disparity and ranked map; (5) the failures.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from reports.atomic import atomic_path, write_text
+
+CSV_COLUMNS = (
+    "dataset", "status", "error", "approximate", "id", "rank", "tindex", "touchable", "in_rigid_workspace", "reason",
+    "size_cm2", "size_method", "size_five_point_cm2", "size_cloud_cm2", "length_cm", "width_cm", "height_cm",
+    "distance_cm", "orientation_deg", "sv", "x_m", "y_m", "z_m", "u", "v", "touches_border",
+    "truth_id", "truth_size_cm2", "truth_length_cm", "truth_width_cm", "truth_height_cm", "truth_distance_cm",
+)
+PAPER_TABLES = {"table1.csv": ("Table 1 / Table 3 (simulation)", 230.0), "table4.csv": ("Table 4 (Schunk arm)", 100.0)}
+_ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_results(out_root: Path, outcomes: Sequence) -> list[tuple[object, dict | None]]:
+    """(outcome, results.json dict or None) for each outcome: None for a failed dataset."""
+    loaded = []
+    for outcome in outcomes:
+        results = None
+        if outcome.status != "failed":
+            results = json.loads((Path(out_root) / outcome.name / "results.json").read_text())
+        loaded.append((outcome, results))
+    return loaded
+
+
+def target_rows(loaded) -> list[dict]:
+    """One flat row per target of every dataset (and one row per failed dataset, naming its error)."""
+    rows = []
+    for outcome, results in loaded:
+        if results is None:
+            rows.append({"dataset": outcome.name, "status": "failed", "error": outcome.error})
+            continue
+        for target in results["targets"]:
+            truth = target.get("truth") or {}
+            x, y, z = target["centroid_arm_m"]
+            u, v = target["pixel"]
+            row = {"dataset": results["dataset"], "status": outcome.status, "error": None,
+                   "approximate": results["approximate"], "x_m": x, "y_m": y, "z_m": z, "u": u, "v": v,
+                   **{k: target.get(k) for k in CSV_COLUMNS if k in target},
+                   **{f"truth_{k}": truth.get(k) for k in ("id", "size_cm2", "length_cm", "width_cm", "height_cm",
+                                                            "distance_cm")}}
+            rows.append(row)
+    return rows
+
+
+def write_csv(destination: Path, rows: list[dict]) -> None:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in CSV_COLUMNS})
+    write_text(destination, buffer.getvalue())
+
+
+def study_rows(rows: list[dict]) -> list[dict]:
+    """The targets that have a truth rock, in the form pipeline.study.sizing_study reads."""
+    return [{"dataset": r["dataset"], "id": r["id"], "size_five_point_cm2": r.get("size_five_point_cm2"),
+             "size_cloud_cm2": r.get("size_cloud_cm2"), "truth_size_cm2": r["truth_size_cm2"],
+             "distance_cm": r.get("distance_cm"), "truth_distance_cm": r.get("truth_distance_cm")}
+            for r in rows if r.get("truth_size_cm2") is not None]
+
+
+def score_paper_tables(paper_dir: Path | None = None, threshold: float = 80.0) -> list[dict]:
+    """The paper's tables scored by our system: [{"title", "reach_cm", "rows": [{id, ..., paper_tindex, tindex,
+    paper_rank, rank}]}]."""
+    from reports.run import score_targets
+
+    paper_dir = paper_dir or _ROOT / "datasets" / "paper"
+    tables = []
+    for name, (title, reach_cm) in PAPER_TABLES.items():
+        path = paper_dir / name
+        if not path.is_file():
+            continue
+        with open(path, newline="") as handle:
+            rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+        for row in rows:
+            row["id"] = int(row["id"])
+        scores = score_targets(rows, reach_cm=reach_cm, threshold=threshold)
+        order = sorted(rows, key=lambda r: -r["paper_tindex"])
+        for row, (tindex, rank, touchable, _) in zip(rows, scores):
+            row.update(tindex=tindex, rank=rank, touchable=touchable, paper_rank=order.index(row) + 1,
+                       paper_touchable=row["paper_tindex"] > threshold)
+        tables.append({"title": title, "reach_cm": reach_cm, "rows": rows})
+    return tables
+
+
+def write_summary(out_root: str | Path, outcomes: Sequence, *, paper_dir: Path | None = None) -> None:
+    """Write out_root/summary.csv and out_root/summary.pdf for the outcomes of a batch."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    out_root = Path(out_root)
+    loaded = load_results(out_root, outcomes)
+    rows = target_rows(loaded)
+    write_csv(out_root / "summary.csv", rows)
+    with atomic_path(out_root / "summary.pdf") as temporary:
+        with PdfPages(temporary, metadata={"CreationDate": None, "Title": "touchability batch summary"}) as pdf:
+            for draw in (lambda: _overview_page(loaded), lambda: _study_page(study_rows(rows)),
+                         lambda: _paper_page(paper_dir)):
+                fig = draw()
+                pdf.savefig(fig)
+                plt.close(fig)
+            for outcome, results in loaded:
+                if results is not None and "/rendered/" not in Path(outcome.path).as_posix() + "/":
+                    fig = _scene_page(out_root / outcome.name, results)
+                    pdf.savefig(fig)
+                    plt.close(fig)
+            fig = _failures_page(loaded)
+            pdf.savefig(fig)
+            plt.close(fig)
+
+
+def _text_page(title: str, lines: list[str]):
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(11, 8.5))
+    fig.suptitle(title, fontsize=13)
+    fig.text(0.04, 0.92, "\n".join(lines) or "(none)", va="top", family="monospace", fontsize=8)
+    return fig
+
+
+def _overview_page(loaded):
+    lines = [f"{'dataset':<40} {'status':<8} {'rocks':>5} {'targets':>7} {'touchable':>9}  approx  seconds"]
+    for outcome, results in loaded:
+        if results is None:
+            lines.append(f"{outcome.name:<40} {'FAILED':<8} {outcome.error}")
+            continue
+        targets = results["targets"]
+        lines.append(f"{results['dataset']:<40} {outcome.status:<8} {len(results['segments']):>5} "
+                     f"{len(targets) if results['scored'] else '-':>7} "
+                     f"{sum(t['touchable'] for t in targets) if results['scored'] else '-':>9}  "
+                     f"{'yes' if results['approximate'] else 'no':<6}  {outcome.seconds:7.1f}")
+    failed = sum(r is None for _, r in loaded)
+    title = f"touchability batch: {len(loaded)} datasets, {failed} failed"
+    return _text_page(title, lines)
+
+
+def _study_page(rows: list[dict]):
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(11, 8.5), layout="constrained")
+    fig.suptitle(f"Sizing: five-point vs point cloud vs truth ({len(rows)} rocks with truth)", fontsize=13)
+    if not rows:
+        fig.text(0.5, 0.5, "no dataset in this batch has truth (rendered scenes do)", ha="center")
+        return fig
+    try:
+        from pipeline.study import sizing_study
+    except ImportError:  # TODO(issue 5): the rocks helper's study lands in pipeline/study.py
+        sizing_study = None
+    study = sizing_study(rows) if sizing_study is not None else None
+    axes = fig.subplots(2, 2)
+    truth = np.array([r["truth_size_cm2"] for r in rows], dtype=float)
+    for ax, key, label, colour in ((axes[0, 0], "size_five_point_cm2", "five-point", "tab:orange"),
+                                   (axes[0, 1], "size_cloud_cm2", "point cloud", "tab:blue")):
+        measured = np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
+        ok = np.isfinite(measured)
+        ax.scatter(truth[ok], measured[ok], s=14, color=colour, label=f"{label} ({ok.sum()} of {len(rows)})")
+        top = np.nanmax(np.r_[truth, measured[ok]]) * 1.1
+        ax.plot([0, top], [0, top], color="k", linewidth=0.8, label="= truth")
+        if ok.any():
+            error = np.median(np.abs(measured[ok] - truth[ok]) / truth[ok]) * 100
+            ax.set_title(f"{label}: median |error| {error:.1f}%", fontsize=10)
+        ax.set_xlabel("true size (cm\u00b2)")
+        ax.set_ylabel(f"{label} size (cm\u00b2)")
+        ax.legend(fontsize=8)
+    text_ax = axes[1, 0]
+    text_ax.set_axis_off()
+    text_ax.text(0, 1, _study_text(study), va="top", family="monospace", fontsize=7)
+    ax = axes[1, 1]
+    distance = np.array([np.nan if r["distance_cm"] is None else r["distance_cm"] for r in rows], dtype=float)
+    for key, label, colour in (("size_five_point_cm2", "five-point", "tab:orange"),
+                               ("size_cloud_cm2", "point cloud", "tab:blue")):
+        measured = np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
+        ax.scatter(distance, (measured - truth) / truth * 100, s=12, color=colour, label=label)
+    ax.axhline(0, color="k", linewidth=0.8)
+    ax.set_xlabel("distance (cm)")
+    ax.set_ylabel("size error (%)")
+    ax.set_title("error by range", fontsize=10)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def _study_text(study) -> str:
+    if study is None:
+        return "pipeline.study.sizing_study is not available in this build"
+    return json.dumps(study, indent=1, default=str)[:3000]
+
+
+def _paper_page(paper_dir):
+    import matplotlib.pyplot as plt
+
+    tables = score_paper_tables(paper_dir)
+    fig = plt.figure(figsize=(11, 8.5))
+    fig.suptitle("The paper's tables scored by our fuzzy system, beside the published TIndex", fontsize=13)
+    for index, table in enumerate(tables):
+        ax = fig.add_subplot(len(tables), 1, index + 1)
+        ax.set_axis_off()
+        ax.set_title(f"{table['title']}, reach {table['reach_cm']:g} cm", fontsize=10)
+        cells = [[r["id"], f"{r['size_cm2']:g}", f"{r['orientation_deg']:g}", f"{r['distance_cm']:g}", f"{r['sv']:g}",
+                  f"{r['paper_tindex']:g}", f"{r['tindex']:.1f}", r["paper_rank"], r["rank"],
+                  "yes" if r["paper_touchable"] else "no", "yes" if r["touchable"] else "no"] for r in table["rows"]]
+        tab = ax.table(cellText=cells, loc="upper center", cellLoc="center",
+                       colLabels=["rock", "size cm\u00b2", "orient. \u00b0", "dist. cm", "SV", "paper TIndex %",
+                                  "our TIndex %", "paper rank", "our rank", "paper touchable", "our touchable"])
+        tab.auto_set_font_size(False)
+        tab.set_fontsize(8)
+    return fig
+
+
+def _scene_page(out_dir: Path, results: dict):
+    import matplotlib.pyplot as plt
+
+    from datasets import read_pfm
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 6), layout="constrained")
+    fig.suptitle(f"{results['dataset']}: {len(results['segments'])} rocks segmented"
+                 + (", approximate geometry" if results["approximate"] else ""), fontsize=12)
+    disparity = read_pfm(out_dir / "disparity.pfm")
+    image = left.imshow(disparity, cmap="magma")
+    fig.colorbar(image, ax=left, shrink=0.7, label="disparity (px)")
+    left.set_title(f"disparity ({np.isfinite(disparity).mean() * 100:.0f}% of pixels)", fontsize=10)
+    left.set_axis_off()
+    right.imshow(plt.imread(out_dir / "ranked_map.png"))
+    right.set_axis_off()
+    right.set_title("ranked map" if results["scored"] else f"not scored: {results['reason'][:60]}...", fontsize=9)
+    return fig
+
+
+def _failures_page(loaded):
+    lines = []
+    for outcome, results in loaded:
+        if results is None:
+            lines += [f"{outcome.name}  ({outcome.path})", f"    {outcome.error}", ""]
+    return _text_page(f"Failed datasets: {sum(r is None for _, r in loaded)}", lines)
