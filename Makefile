@@ -38,7 +38,7 @@ $(STAMP): pyproject.toml | system-deps
 	$(PY) -m pip install -q -e '.[test]'
 	touch $(STAMP)
 
-$(RENDERED_STAMP): $(STAMP) datasets/scenes.toml datasets/render.py
+$(RENDERED_STAMP): $(STAMP) datasets/scenes.toml datasets/render.py datasets/colmap_text.py datasets/pfm.py
 	$(VENV)/bin/touchability render-scenes --from datasets/scenes.toml --out datasets/rendered
 	touch $(RENDERED_STAMP)
 
@@ -52,7 +52,7 @@ QUICK_DATASETS ?= datasets/rendered/bench-stereo-a datasets/middlebury2014_Q/Ted
 report-quick: $(RENDERED_STAMP)
 	$(VENV)/bin/touchability run $(QUICK_DATASETS) --out reports/out/quick --workers $(WORKERS) --summary
 
-test: $(STAMP)
+test: $(STAMP) $(RENDERED_STAMP)
 	$(PY) -m pytest -m "not slow" -n 2 -q
 
 test-slow: $(RENDERED_STAMP)

@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "run": "reports.commands.run:Run",
     "reconstruct": "reports.commands.reconstruct:Reconstruct",
     "calibrate": "reports.commands.calibrate:Calibrate",
+    "render-scenes": "reports.commands.render_scenes:RenderScenes",
 }
 
 
