@@ -1,0 +1,42 @@
+"""Science values: each [[science]] pixel of the dataset gives its SV to the rock whose mask holds it.
+
+- The pixel (u, v) is in the dataset's left image; `Reconstruction.to_left_pixels` maps it into `left`
+  (where the masks are), then it is rounded to the nearest pixel.
+- A pixel on no rock mask (the ground, the sky) but within `snap_px` pixels of exactly one rock's mask goes to
+  that rock (a hand-picked pixel on a rock's edge); otherwise it is reported in a note and gives nothing.
+- A rock holding several science pixels keeps the highest SV (a note says so).
+- Every other rock gets `default_sv`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def assign_science(rec, rocks, default_sv: float = 0.0, snap_px: int = 2) -> tuple[dict[int, float], list[str]]:
+    """{rock id: SV} for every rock in `rocks` (RockSegment-like: .id, .mask), and notes."""
+    notes: list[str] = []
+    values = {rock.id: None for rock in rocks}
+    entries = list(getattr(rec.dataset, "science", ()) or ())
+    height, width = rec.left.shape[:2]
+    for entry in entries:
+        u_d, v_d = entry.pixel
+        u, v = np.rint(rec.to_left_pixels(np.array([[u_d, v_d]], dtype=np.float64))[0]).astype(int)
+        if not (0 <= u < width and 0 <= v < height):
+            notes.append(f"science pixel ({u_d}, {v_d}) SV {entry.sv:g} falls outside the image: ignored")
+            continue
+        holders = [rock for rock in rocks if rock.mask[v, u]]
+        if not holders and snap_px > 0:
+            v0, v1, u0, u1 = max(0, v - snap_px), v + snap_px + 1, max(0, u - snap_px), u + snap_px + 1
+            near = [rock for rock in rocks if rock.mask[v0:v1, u0:u1].any()]
+            holders = near if len(near) == 1 else []
+        if not holders:
+            notes.append(f"science pixel ({u_d}, {v_d}) SV {entry.sv:g} is on no rock (ground or sky): "
+                         "it gives its SV to nothing")
+            continue
+        rock = holders[0]
+        if values[rock.id] is not None:
+            notes.append(f"rock {rock.id} holds several science pixels: the highest SV is kept")
+            values[rock.id] = max(values[rock.id], float(entry.sv))
+        else:
+            values[rock.id] = float(entry.sv)
+    return {rid: (default_sv if sv is None else sv) for rid, sv in values.items()}, notes

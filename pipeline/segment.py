@@ -1,0 +1,409 @@
+"""Ground removal and rock segmentation: from a Reconstruction to one RockSegment (mask + points) per rock.
+
+The recipe (every choice is a keyword of `segment_rocks`):
+
+1. **Working frame.** The arm frame (+Z up) when the dataset has an [arm]; otherwise the left-camera frame,
+   with "up" taken as the camera's -y (a note says so, and RockSegment.points_arm then holds camera-frame points).
+2. **Sky and distant terrain.** Pixels without a 3-D estimate (NaN: sky, occlusions) are never rocks. Points
+   farther than `max_range_m` from the arm origin (default: 2 x the arm's reach, horizontally) are dropped,
+   and so are points whose expected depth noise is too coarse to tell a rock from the ground
+   (3 sigma_z > `max_height_threshold_m`, with sigma_z = z^2 sigma_d / (f B), sigma_d = `disparity_noise_px`).
+3. **Ground.** A RANSAC plane (Open3D `segment_plane`, fixed seed) on the remaining points, oriented up, then a
+   local refinement for undulating terrain: a polynomial height surface of degree `ground_degree` over the
+   plane plus a grid of local mean heights (`ground_cell_m` cells, bilinear; cells without ground take their
+   nearest neighbour's), fitted by iterative trimming, loose (5 cm) to tight: in the end only points at most
+   half the height threshold above the current surface count (rocks stand above the ground, so the fit is
+   asymmetric). `GroundModel.height` is the height above that local surface.
+4. **Above-ground cores.** Pixels higher than the threshold max(`height_threshold_m`, 3 sigma_z(z)) are rock
+   cores. Connectivity between 4-neighbours is cut where the depth jumps (more than max(`jump_m`,
+   `jump_relative` z, 4 sigma_z)): a rock in front of another one separates from it along its silhouette.
+5. **Touching rocks.** Each core component is swept upwards in 1 cm height levels; if at some level it falls
+   apart into two or more parts, each of at least `min_pixels` pixels and standing at least `prominence_m`
+   above that level, the parts are seeds and the component is split between them by geodesic growth (a
+   watershed on height), recursively.
+6. **Rock base.** Cores grow (geodesically, never across a depth jump) into neighbouring pixels higher than
+   max(`low_threshold_m`, 1.5 sigma_z): the low rim of a rock below the core threshold belongs to the rock,
+   which matters for its footprint. Holes in a rock mask (pixels without an estimate) are filled.
+7. **Shadows.** A shadow is dark ground: in 3-D it lies on the ground, so the height test removes it (test).
+8. **Tiny clusters.** Dropped when smaller than `min_pixels` pixels or `min_size_m` (5 cm) across, measured as
+   the longer side of the horizontal bounding box of the rock's points. A note counts what was dropped.
+9. **Image border.** A rock whose mask touches the image border is kept and flagged `touches_border`: its size
+   and centroid are then lower bounds / biased, and the report says so.
+10. **Ids** are 1..n in raster order of each mask's first pixel (top to bottom, then left to right).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.reconstruction import Reconstruction
+
+
+@dataclass
+class GroundModel:
+    """The ground: a plane n.p + offset = 0 (n up, unit) plus a polynomial height correction over the plane."""
+
+    normal: np.ndarray
+    offset: float
+    basis: np.ndarray = field(default_factory=lambda: np.eye(3)[:2])
+    """(2, 3) in-plane axes e1, e2 (orthonormal, perpendicular to `normal`)."""
+    coefficients: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Polynomial height of the local ground above the plane, in normalised in-plane coordinates."""
+    degree: int = 0
+    centre_ab: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    scale_ab: float = 1.0
+    bounds_ab: np.ndarray = field(default_factory=lambda: np.array([[-np.inf, -np.inf], [np.inf, np.inf]]))
+    """In-plane box of the fitted points; the correction is held constant outside it (no wild extrapolation)."""
+    grid: np.ndarray | None = None
+    """Residual height of the local ground over the polynomial on a grid of `grid_cell_m` cells (bilinear)."""
+    grid_origin: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    grid_cell_m: float = 0.25
+
+    @classmethod
+    def plane(cls, normal, offset: float) -> "GroundModel":
+        """The plane normal . p + offset = 0 (normal and offset scaled together to a unit normal)."""
+        normal = np.asarray(normal, dtype=np.float64)
+        offset = float(offset) / np.linalg.norm(normal)
+        normal = normal / np.linalg.norm(normal)
+        helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        e1 = np.cross(normal, helper)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(normal, e1)
+        return cls(normal=normal, offset=float(offset), basis=np.stack([e1, e2]))
+
+    def plane_height(self, points) -> np.ndarray:
+        return np.asarray(points, dtype=np.float64) @ self.normal + self.offset
+
+    def in_plane(self, points) -> np.ndarray:
+        """(N, 2) coordinates of the points along e1, e2."""
+        return np.asarray(points, dtype=np.float64) @ self.basis.T
+
+    def _design(self, ab: np.ndarray) -> np.ndarray:
+        ab = np.clip(ab, self.bounds_ab[0], self.bounds_ab[1])
+        s, t = ((ab - self.centre_ab) / self.scale_ab).T
+        return np.stack([s**i * t**j for i in range(self.degree + 1) for j in range(self.degree + 1 - i)], axis=-1)
+
+    def _polynomial(self, ab: np.ndarray) -> np.ndarray:
+        if self.degree == 0 or len(self.coefficients) == 0:
+            return np.zeros(len(ab))
+        return self._design(ab) @ self.coefficients
+
+    def _grid(self, ab: np.ndarray) -> np.ndarray:
+        if self.grid is None:
+            return np.zeros(len(ab))
+        from scipy.ndimage import map_coordinates
+
+        coords = ((np.asarray(ab) - self.grid_origin) / self.grid_cell_m - 0.5).T
+        return map_coordinates(self.grid, coords, order=1, mode="nearest")
+
+    def correction(self, ab: np.ndarray) -> np.ndarray:
+        """Height of the local ground above the plane at in-plane coordinates ab (N, 2)."""
+        ab = np.asarray(ab, dtype=np.float64).reshape(-1, 2)
+        return self._polynomial(ab) + self._grid(ab)
+
+    def height(self, points) -> np.ndarray:
+        """Height (metres) of each point above the local ground, (N,) for (N, 3)."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        return self.plane_height(points) - self.correction(self.in_plane(points))
+
+    def local_normal(self, point) -> np.ndarray:
+        """Unit normal of the local ground surface under `point` (the plane's normal tilted by the correction)."""
+        ab = self.in_plane(np.asarray(point, dtype=np.float64).reshape(1, 3))
+        step = 1e-3
+        ds_da = (self.correction(ab + [step, 0]) - self.correction(ab - [step, 0]))[0] / (2 * step)
+        ds_db = (self.correction(ab + [0, step]) - self.correction(ab - [0, step]))[0] / (2 * step)
+        normal = self.normal - ds_da * self.basis[0] - ds_db * self.basis[1]
+        return normal / np.linalg.norm(normal)
+
+
+@dataclass
+class RockSegment:
+    id: int
+    mask: np.ndarray
+    """(H, W) bool in Reconstruction.left."""
+    points_arm: np.ndarray
+    """(N, 3) float64, arm frame (camera frame when the dataset has no [arm])."""
+    colors: np.ndarray
+    """(N, 3) float 0..1, the left image's colours of those points."""
+    touches_border: bool
+    pixel_count: int = 0
+    height_m: float = 0.0
+    """Highest point above the local ground."""
+
+
+@dataclass
+class Segmentation:
+    ground: GroundModel
+    rocks: list[RockSegment]
+    notes: list[str] = field(default_factory=list)
+    frame: str = "arm"
+    """'arm' or 'camera': the frame of the ground model and of every RockSegment.points_arm."""
+    heights: np.ndarray | None = None
+    """(H, W) float32 height above the local ground of every pixel used (NaN elsewhere), for figures."""
+
+
+def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, degree: int, trim_m: float,
+                grid_cell_m: float, seed: int, notes: list[str]) -> GroundModel:
+    import open3d as o3d
+
+    rng = np.random.default_rng(seed)
+    sample = points if len(points) <= 60000 else points[rng.choice(len(points), 60000, replace=False)]
+    o3d.utility.random.seed(seed)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample.astype(np.float64)))
+    (a, b, c, d), inliers = cloud.segment_plane(distance_threshold=ransac_threshold_m, ransac_n=3,
+                                                 num_iterations=1000)
+    normal = np.array([a, b, c], dtype=np.float64)
+    scale = np.linalg.norm(normal)
+    normal, d = normal / scale, d / scale
+    if normal @ up < 0:
+        normal, d = -normal, -d
+    tilt = np.degrees(np.arccos(np.clip(normal @ up, -1, 1)))
+    if tilt > 30:
+        notes.append(f"the dominant plane is tilted {tilt:.0f} deg from 'up': it may not be the ground "
+                     "(a rock filling the view?)")
+    model = GroundModel.plane(normal, d)
+    if degree <= 0 or len(inliers) < 50:
+        return model
+    ab = model.in_plane(sample)
+    r = model.plane_height(sample)
+    model.degree = degree
+    model.centre_ab = ab.mean(axis=0)
+    model.scale_ab = float(max(np.ptp(ab, axis=0).max() / 2, 1e-6))
+    model.bounds_ab = np.stack([ab.min(axis=0), ab.max(axis=0)])
+    model.grid_cell_m = grid_cell_m
+    model.grid_origin = ab.min(axis=0)
+    cells = np.floor((ab - model.grid_origin) / grid_cell_m).astype(int)
+    shape = tuple(cells.max(axis=0) + 1)
+    flat = np.ravel_multi_index(cells.T, shape)
+    keep = np.abs(r) < ransac_threshold_m
+    # Coarse to fine: a loose trim first lets the surface follow undulations the plane's inliers missed,
+    # the final tight trim drops everything standing above the ground (rocks) from the fit.
+    for trim in (0.05, 0.03, trim_m, trim_m):
+        if keep.sum() < 3 * (degree + 1) * (degree + 2):
+            break
+        model.grid = None
+        model.coefficients = np.linalg.lstsq(model._design(ab[keep]), r[keep], rcond=None)[0]
+        residual = r - model._polynomial(ab)
+        if grid_cell_m > 0:
+            counts = np.bincount(flat[keep], minlength=int(np.prod(shape)))
+            sums = np.bincount(flat[keep], weights=residual[keep], minlength=int(np.prod(shape)))
+            filled = counts >= 20
+            if filled.any():
+                grid = np.where(filled, sums / np.maximum(counts, 1), 0.0).reshape(shape)
+                missing = ~filled.reshape(shape)
+                if missing.any():
+                    from scipy.ndimage import distance_transform_edt
+
+                    _, (gi, gj) = distance_transform_edt(missing, return_indices=True)
+                    grid = grid[gi, gj]
+                model.grid = grid
+        residual = r - model.correction(ab)
+        spread = 1.4826 * np.median(np.abs(residual[keep]))
+        keep = (residual < trim) & (residual > -max(3 * spread, ransac_threshold_m))
+    return model
+
+
+def _grow(labels: np.ndarray, allowed: np.ndarray, cut_right: np.ndarray, cut_down: np.ndarray,
+          iterations: int) -> np.ndarray:
+    """Geodesic growth of labelled regions into `allowed` unlabelled pixels, never across a cut edge."""
+    labels = labels.copy()
+    for _ in range(iterations):
+        free = (labels == 0) & allowed
+        if not free.any():
+            break
+        new = np.zeros_like(labels)
+        # from the left neighbour, the right one, the one above and the one below
+        new[:, 1:] = np.where(free[:, 1:] & ~cut_right & (labels[:, :-1] > 0), labels[:, :-1], new[:, 1:])
+        new[:, :-1] = np.where(free[:, :-1] & ~cut_right & (new[:, :-1] == 0) & (labels[:, 1:] > 0),
+                               labels[:, 1:], new[:, :-1])
+        new[1:, :] = np.where(free[1:, :] & ~cut_down & (new[1:, :] == 0) & (labels[:-1, :] > 0),
+                              labels[:-1, :], new[1:, :])
+        new[:-1, :] = np.where(free[:-1, :] & ~cut_down & (new[:-1, :] == 0) & (labels[1:, :] > 0),
+                               labels[1:, :], new[:-1, :])
+        if not new.any():
+            break
+        labels = np.where(new > 0, new, labels)
+    return labels
+
+
+def _components(mask: np.ndarray, cut_right: np.ndarray, cut_down: np.ndarray) -> tuple[int, np.ndarray]:
+    """4-connected components of `mask` whose links do not cross cut edges; labels 1..n (0 = outside)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    h, w = mask.shape
+    index = np.arange(h * w).reshape(h, w)
+    right = mask[:, :-1] & mask[:, 1:] & ~cut_right
+    down = mask[:-1, :] & mask[1:, :] & ~cut_down
+    rows = np.r_[index[:, :-1][right], index[:-1, :][down]]
+    cols = np.r_[index[:, 1:][right], index[1:, :][down]]
+    graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(h * w, h * w))
+    _, comp = connected_components(graph, directed=False)
+    comp = comp.reshape(h, w)
+    labels = np.zeros((h, w), dtype=np.int32)
+    if mask.any():
+        _, inverse = np.unique(comp[mask], return_inverse=True)
+        labels[mask] = inverse + 1
+    return int(labels.max()), labels
+
+
+def _split_by_height(region: np.ndarray, heights: np.ndarray, cut_right, cut_down, level0: float,
+                     min_pixels: int, prominence_m: float, depth: int = 0) -> list[np.ndarray]:
+    """Split one connected region into rocks where it falls apart at a higher level (touching rocks)."""
+    import cv2
+
+    if depth > 4 or region.sum() < 2 * min_pixels:
+        return [region]
+    top = float(np.nanmax(np.where(region, heights, np.nan)))
+    for level in np.arange(level0 + 0.01, top - prominence_m, 0.01):
+        above = (region & (heights > level)).astype(np.uint8)
+        count, parts = cv2.connectedComponents(above, connectivity=4)
+        seeds = []
+        for k in range(1, count):
+            part = parts == k
+            if part.sum() >= min_pixels and np.nanmax(heights[part]) - level >= max(prominence_m, 0.25 * top):
+                seeds.append(part)
+        if len(seeds) >= 2:
+            labels = np.zeros(region.shape, dtype=np.int32)
+            for k, part in enumerate(seeds, start=1):
+                labels[part] = k
+            labels = _grow(labels, region, cut_right, cut_down, iterations=10 * max(region.shape))
+            pieces = []
+            for k in range(1, len(seeds) + 1):
+                pieces += _split_by_height(labels == k, heights, cut_right, cut_down, level, min_pixels,
+                                           prominence_m, depth + 1)
+            return pieces
+    return [region]
+
+
+def segment_rocks(
+    rec: Reconstruction,
+    *,
+    height_threshold_m: float = 0.025,
+    low_threshold_m: float = 0.004,
+    disparity_noise_px: float = 0.25,
+    max_height_threshold_m: float = 0.10,
+    max_range_m: float | None = None,
+    ransac_threshold_m: float = 0.02,
+    ground_degree: int = 2,
+    ground_cell_m: float = 0.25,
+    jump_m: float = 0.03,
+    jump_relative: float = 0.03,
+    prominence_m: float = 0.02,
+    min_pixels: int = 40,
+    min_size_m: float = 0.05,
+    grow_px: int = 25,
+    seed: int = 0,
+) -> Segmentation:
+    """Find the ground and every rock standing on it (see the module docstring for each step and keyword)."""
+    notes: list[str] = []
+    camera_frame = rec.T_arm_from_camera is None
+    if camera_frame:
+        points = rec.points_camera.astype(np.float64)
+        up = np.array([0.0, -1.0, 0.0])
+        notes.append("no [arm]: the ground and the rocks are in the left-camera frame ('up' = camera -y)")
+    else:
+        points = rec.points_arm().astype(np.float64)
+        up = np.array([0.0, 0.0, 1.0])
+    h, w = points.shape[:2]
+    depth = rec.points_camera[..., 2].astype(np.float64)
+    valid = np.isfinite(points).all(axis=2) & (depth > 0)
+    if rec.baseline_m and rec.intrinsics.fx > 0:
+        sigma_z = np.where(valid, depth, 0.0) ** 2 * disparity_noise_px / (rec.intrinsics.fx * rec.baseline_m)
+    else:
+        sigma_z = np.zeros_like(depth)
+    coarse = valid & (3 * sigma_z > max_height_threshold_m)
+    if max_range_m is not None:
+        far = valid & (np.linalg.norm(rec.points_camera, axis=2) > max_range_m)
+    elif not camera_frame and rec.dataset.arm is not None:
+        far = valid & (np.hypot(points[..., 0], points[..., 1]) > 2 * rec.dataset.arm.reach_m)
+    else:
+        far = np.zeros_like(valid)
+    used = valid & ~coarse & ~far
+    if coarse.any() or far.any():
+        notes.append(f"{int((coarse | far).sum())} pixels of distant terrain ignored (beyond the range limit or "
+                     "where the depth is too coarse to tell rock from ground)")
+    if used.sum() < 100:
+        notes.append("fewer than 100 usable 3-D points: no ground and no rocks found")
+        return Segmentation(ground=GroundModel.plane(up, 0.0), rocks=[], notes=notes,
+                            frame="camera" if camera_frame else "arm")
+
+    ground = _fit_ground(points[used], up, ransac_threshold_m, ground_degree, 0.5 * height_threshold_m,
+                         ground_cell_m, seed, notes)
+    heights = np.full((h, w), np.nan)
+    heights[used] = ground.height(points[used])
+    threshold = np.maximum(height_threshold_m, 3 * sigma_z)
+    low = np.maximum(low_threshold_m, 1.5 * sigma_z)
+    with np.errstate(invalid="ignore"):
+        strong = used & (heights > threshold)
+        weak = used & (heights > low)
+
+    jump = np.maximum(np.maximum(jump_m, jump_relative * depth), 4 * sigma_z)
+    with np.errstate(invalid="ignore"):
+        dz_right = np.abs(np.diff(depth, axis=1))
+        dz_down = np.abs(np.diff(depth, axis=0))
+        cut_right = ~(dz_right <= np.minimum(jump[:, :-1], jump[:, 1:]))  # NaN counts as a cut
+        cut_down = ~(dz_down <= np.minimum(jump[:-1, :], jump[1:, :]))
+
+    count, cores = _components(strong, cut_right, cut_down)
+    labels = np.zeros((h, w), dtype=np.int32)
+    next_label = 1
+    for k in range(1, count + 1):
+        region = cores == k
+        ys, xs = np.nonzero(region)
+        y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+        crop = region[y0:y1, x0:x1]
+        pieces = _split_by_height(crop, np.nan_to_num(heights[y0:y1, x0:x1], nan=-1.0),
+                                  cut_right[y0:y1, x0:x1 - 1], cut_down[y0:y1 - 1, x0:x1],
+                                  float(height_threshold_m), min_pixels, prominence_m)
+        if len(pieces) > 1:
+            notes.append(f"touching rocks: one above-ground region split into {len(pieces)} rocks by height")
+        for piece in pieces:
+            view = labels[y0:y1, x0:x1]
+            view[piece] = next_label
+            next_label += 1
+    labels = _grow(labels, weak, cut_right, cut_down, grow_px)
+
+    from scipy.ndimage import binary_fill_holes, find_objects
+
+    rocks: list[RockSegment] = []
+    dropped_small = 0
+    first_pixel = []
+    for k, box in enumerate(find_objects(labels), start=1):
+        if box is None:
+            continue
+        crop = labels[box] == k
+        filled = binary_fill_holes(crop) & ((labels[box] == 0) | crop)
+        mask = np.zeros((h, w), dtype=bool)
+        mask[box] = filled
+        inside = mask & valid
+        rock_points = points[inside]
+        if mask.sum() < min_pixels or len(rock_points) < 3:
+            dropped_small += 1
+            continue
+        extent = np.ptp(ground.in_plane(rock_points), axis=0).max()
+        if extent < min_size_m:
+            dropped_small += 1
+            continue
+        touches = bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+        rocks.append(RockSegment(
+            id=0, mask=mask, points_arm=rock_points, colors=rec.left[inside].astype(np.float64) / 255.0,
+            touches_border=touches, pixel_count=int(mask.sum()),
+            height_m=float(np.nanmax(heights[inside])) if np.isfinite(heights[inside]).any() else 0.0,
+        ))
+        first_pixel.append(int(np.argmax(mask.ravel())))
+    if dropped_small:
+        notes.append(f"{dropped_small} tiny above-ground clusters dropped (< {min_pixels} px or < "
+                     f"{100 * min_size_m:.0f} cm across)")
+    order = np.argsort(first_pixel, kind="stable")
+    rocks = [rocks[i] for i in order]
+    for new_id, rock in enumerate(rocks, start=1):
+        rock.id = new_id
+    if not rocks:
+        notes.append("no rocks found above the ground")
+    border = sum(r.touches_border for r in rocks)
+    if border:
+        notes.append(f"{border} rock(s) cut by the image border: their size is a lower bound")
+    return Segmentation(ground=ground, rocks=rocks, notes=notes, frame="camera" if camera_frame else "arm",
+                        heights=heights.astype(np.float32))

@@ -1,0 +1,137 @@
+"""The sizing comparison study: the five-point method vs the point cloud vs the truth, by size class and range.
+
+Matching measured rocks to truth rocks (shared by the reports):
+- `match_by_labels`: by pixel overlap with a label image (rendered scenes: labels.png, one id per pixel);
+  a target and a truth rock pair up when the truth rock covers the largest part of the target's mask and at
+  least `min_overlap` of it; each truth rock pairs with at most one target (the one with the larger overlap).
+- `match_by_centroid`: one-to-one nearest centroids (Hungarian assignment) within `max_distance_m`.
+
+`sizing_study(rows)`: each row is one matched rock, a dict with
+    truth_area_cm2, truth_distance_cm, truth_orientation_deg  (truth)
+    <method>_area_cm2, <method>_distance_cm, <method>_orientation_deg  for method in ("five_point", "cloud")
+(missing or NaN values are skipped). Errors: area relative error (measured / truth - 1; medians of its absolute
+value and of its sign), distance absolute error (cm), orientation absolute error (deg, wrapped to +-180).
+Size classes split at 225 and 450 cm^2 (half-way between the paper's small 10x15, medium 20x15 and big 30x20 cm
+rocks); range classes at 100 and 170 cm from the shoulder.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+METHODS = ("five_point", "cloud")
+SIZE_CLASSES = (("small", 0.0, 225.0), ("medium", 225.0, 450.0), ("big", 450.0, np.inf))
+RANGE_CLASSES = (("near", 0.0, 100.0), ("medium", 100.0, 170.0), ("far", 170.0, np.inf))
+
+
+def match_by_labels(masks: list[np.ndarray], labels: np.ndarray, min_overlap: float = 0.5) -> dict[int, int]:
+    """{target index: truth label} by pixel overlap (see the module docstring)."""
+    candidates = []
+    for index, mask in enumerate(masks):
+        inside = labels[mask]
+        inside = inside[inside > 0]
+        if len(inside) == 0:
+            continue
+        ids, counts = np.unique(inside, return_counts=True)
+        best = int(np.argmax(counts))
+        if counts[best] >= min_overlap * mask.sum():
+            candidates.append((int(counts[best]), index, int(ids[best])))
+    matches: dict[int, int] = {}
+    taken: set[int] = set()
+    for _, index, label in sorted(candidates, reverse=True):
+        if label not in taken:
+            matches[index] = label
+            taken.add(label)
+    return matches
+
+
+def match_by_centroid(measured, truth, max_distance_m: float = 0.1) -> dict[int, int]:
+    """{measured index: truth index}, one-to-one nearest centroids within max_distance_m."""
+    from scipy.optimize import linear_sum_assignment
+
+    measured = np.asarray(measured, dtype=np.float64).reshape(-1, 3)
+    truth = np.asarray(truth, dtype=np.float64).reshape(-1, 3)
+    if len(measured) == 0 or len(truth) == 0:
+        return {}
+    cost = np.linalg.norm(measured[:, None] - truth[None], axis=2)
+    cost = np.where(np.isfinite(cost), cost, 1e9)
+    rows, cols = linear_sum_assignment(cost)
+    return {int(r): int(c) for r, c in zip(rows, cols) if cost[r, c] <= max_distance_m}
+
+
+def wrap_deg(angle):
+    return (np.asarray(angle, dtype=np.float64) + 180.0) % 360.0 - 180.0
+
+
+def _errors(rows: list[dict], method: str) -> dict[str, np.ndarray]:
+    def column(key):
+        return np.array([float(r.get(key, np.nan)) for r in rows], dtype=np.float64)
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return {
+            "area": column(f"{method}_area_cm2") / column("truth_area_cm2") - 1.0,
+            "distance": np.abs(column(f"{method}_distance_cm") - column("truth_distance_cm")),
+            "orientation": np.abs(wrap_deg(column(f"{method}_orientation_deg") - column("truth_orientation_deg"))),
+        }
+
+
+def _stats(errors: dict[str, np.ndarray], select: np.ndarray) -> dict:
+    def finite(key):
+        values = errors[key][select]
+        return values[np.isfinite(values)]
+
+    area, distance, orientation = finite("area"), finite("distance"), finite("orientation")
+    median = lambda x: float(np.median(x)) if len(x) else None  # noqa: E731
+    p90 = lambda x: float(np.percentile(x, 90)) if len(x) else None  # noqa: E731
+    return {
+        "n": int(select.sum()),
+        "area_abs_rel_error_median": median(np.abs(area)),
+        "area_abs_rel_error_p90": p90(np.abs(area)),
+        "area_rel_error_median_signed": median(area),
+        "distance_error_cm_median": median(distance),
+        "distance_error_cm_p90": p90(distance),
+        "orientation_error_deg_median": median(orientation),
+        "orientation_error_deg_p90": p90(orientation),
+    }
+
+
+def _classes(values: np.ndarray, classes) -> dict[str, np.ndarray]:
+    return {name: (values >= lo) & (values < hi) for name, lo, hi in classes}
+
+
+def sizing_study(rows: list[dict], size_classes=SIZE_CLASSES, range_classes=RANGE_CLASSES) -> dict:
+    """Each method's error against the truth, overall, by size class and by range (see the module docstring)."""
+    truth_area = np.array([float(r.get("truth_area_cm2", np.nan)) for r in rows])
+    truth_range = np.array([float(r.get("truth_distance_cm", np.nan)) for r in rows])
+    by_size, by_range = _classes(truth_area, size_classes), _classes(truth_range, range_classes)
+    everything = np.ones(len(rows), dtype=bool)
+    result = {"n_rocks": len(rows),
+              "size_classes_cm2": {name: [lo, None if np.isinf(hi) else hi] for name, lo, hi in size_classes},
+              "range_classes_cm": {name: [lo, None if np.isinf(hi) else hi] for name, lo, hi in range_classes},
+              "methods": {}}
+    for method in METHODS:
+        errors = _errors(rows, method)
+        result["methods"][method] = {
+            "all": _stats(errors, everything),
+            "by_size": {name: _stats(errors, sel) for name, sel in by_size.items()},
+            "by_range": {name: _stats(errors, sel) for name, sel in by_range.items()},
+        }
+    return result
+
+
+def target_row(target, truth_rock) -> dict:
+    """One study row from a measured Target and its truth rock (datasets.TruthRock)."""
+    from pipeline.geometry import distance_cm, orientation_deg
+
+    c = np.asarray(truth_rock.centroid_arm_m, dtype=np.float64)
+    return {
+        "truth_id": int(truth_rock.id), "target_id": int(target.id),
+        "truth_area_cm2": 1e4 * float(truth_rock.footprint_area_m2),
+        "truth_distance_cm": distance_cm(c), "truth_orientation_deg": orientation_deg(c),
+        "five_point_area_cm2": float(target.size_five_point_cm2),
+        "five_point_distance_cm": float(target.distance_five_point_cm),
+        "five_point_orientation_deg": float(target.orientation_five_point_deg),
+        "cloud_area_cm2": float(target.size_cloud_cm2),
+        "cloud_distance_cm": float(target.distance_cm),
+        "cloud_orientation_deg": float(target.orientation_deg),
+        "pixel_count": int(target.pixel_count),
+    }

@@ -1,0 +1,140 @@
+"""The rock-measurement stage that reports/ calls: every segmented rock -> a Target with the fuzzy inputs.
+
+For each RockSegment (ids kept from `segment_rocks`: 1..n in raster order of each mask's first pixel):
+- size by both methods: the paper's five-point method (`pipeline.five_point`, from the mask and the two images
+  only) and the point cloud (`pipeline.sizing`, footprint min-area rectangle with the hidden side completed);
+- the centroid used for distance and orientation is the point-cloud one (the volume centroid of the exposed
+  rock); the five-point centroid (triangulated C0) is kept beside it for the comparison study;
+- SV from the [[science]] pixels (`pipeline.science`), others `default_sv`;
+- the rigid-workspace flag from the fuzzy package's cylinder.
+
+Nothing here raises for a scene's content: no rocks, a rock filling the view, rocks out of reach, a science
+pixel on the ground, a failed five-point match all give valid output and a note (on the Target, or on the
+returned list's `.notes` for the scene).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.five_point import FivePoints, FivePointSize, five_point_size, search_range
+from pipeline.geometry import distance_cm, in_rigid_workspace, orientation_deg
+from pipeline.reconstruction import Reconstruction, transform_points
+from pipeline.science import assign_science
+from pipeline.segment import Segmentation
+from pipeline.sizing import CloudSize, cloud_size
+
+
+@dataclass
+class Target:
+    id: int
+    pixel: tuple[float, float]
+    """(u, v) of C0 in the dataset's left image."""
+    mask: np.ndarray
+    centroid_arm_m: np.ndarray
+    distance_cm: float
+    orientation_deg: float
+    size_five_point_cm2: float
+    size_cloud_cm2: float
+    length_cm: float
+    width_cm: float
+    height_cm: float
+    sv: float
+    in_rigid_workspace: bool | None
+    touches_border: bool
+    notes: list[str] = field(default_factory=list)
+    five_points: FivePoints | None = None
+    five_point: FivePointSize | None = None
+    cloud: CloudSize | None = None
+    centroid_five_point_arm_m: np.ndarray | None = None
+    distance_five_point_cm: float = float("nan")
+    orientation_five_point_deg: float = float("nan")
+    pixel_count: int = 0
+    beyond_reach: bool = False
+
+
+class TargetList(list):
+    """A list of Target with the scene's notes (`.notes`)."""
+
+    def __init__(self, targets=(), notes=None):
+        super().__init__(targets)
+        self.notes: list[str] = list(notes or [])
+
+
+def _dataset_pixel(rec: Reconstruction, uv_left: np.ndarray) -> tuple[float, float]:
+    if rec.left_from_dataset_H is None:
+        return float(uv_left[0]), float(uv_left[1])
+    p = np.linalg.inv(rec.left_from_dataset_H) @ np.array([uv_left[0], uv_left[1], 1.0])
+    return float(p[0] / p[2]), float(p[1] / p[2])
+
+
+def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv: float = 0.0) -> TargetList:
+    """One Target per segmented rock (see the module docstring); `.notes` on the result for the scene."""
+    notes = list(segmentation.notes)
+    rocks = segmentation.rocks
+    if not rocks:
+        if not any("no rocks" in n for n in notes):
+            notes.append("no rocks found above the ground")
+        _, science_notes = assign_science(rec, [], default_sv)
+        return TargetList([], notes + science_notes)
+    has_arm = rec.T_arm_from_camera is not None and segmentation.frame == "arm"
+    if not has_arm:
+        notes.append("no [arm]: distance, orientation and the workspace check are not available (NaN)")
+    svs, science_notes = assign_science(rec, rocks, default_sv)
+    notes += science_notes
+    stereo = rec.right is not None and bool(rec.baseline_m)
+    search = search_range(rec) if stereo else None
+    if not stereo:
+        notes.append("no rectified stereo pair: the five-point method is not available (NaN)")
+    camera_arm = rec.T_arm_from_camera[:3, 3] if has_arm else None
+    reach_cm = 100 * rec.dataset.arm.reach_m if (has_arm and rec.dataset.arm is not None) else None
+
+    targets = TargetList()
+    for rock in rocks:
+        target_notes: list[str] = []
+        five = None
+        if stereo:
+            five = five_point_size(rock.mask, rec, disparity_search=search)
+            if not np.isfinite(five.disparities).all():
+                failed = [name for name, d in zip(("P1", "P2", "P3", "P4", "C0"), five.disparities)
+                          if not np.isfinite(d)]
+                target_notes.append(f"five-point: no reliable match for {', '.join(failed)}")
+        depth = rec.points_camera[..., 2][rock.mask]
+        depth = depth[np.isfinite(depth)]
+        pixel_size = float(np.median(depth)) / rec.intrinsics.fx if len(depth) else 0.0
+        cloud = cloud_size(rock.points_arm, segmentation.ground, camera_arm_m=camera_arm, pixel_size_m=pixel_size)
+        if has_arm:
+            centroid = cloud.centroid_arm_m
+            dist, orient = distance_cm(centroid), orientation_deg(centroid)
+            rigid = bool(in_rigid_workspace(centroid))
+        else:
+            centroid = np.full(3, np.nan)
+            dist = orient = float("nan")
+            rigid = None
+        five_arm = None
+        d5 = o5 = float("nan")
+        if five is not None and has_arm and np.isfinite(five.centroid_camera_m).all():
+            five_arm = transform_points(rec.T_arm_from_camera, five.centroid_camera_m)
+            d5, o5 = distance_cm(five_arm), orientation_deg(five_arm)
+        beyond = reach_cm is not None and dist > reach_cm
+        if beyond:
+            target_notes.append(f"beyond reach: {dist:.0f} cm > {reach_cm:.0f} cm")
+        if rock.touches_border:
+            target_notes.append("cut by the image border: size and centroid are biased (lower bound on size)")
+        c0 = five.points_px[4] if five is not None else np.argwhere(rock.mask).mean(axis=0)[::-1]
+        targets.append(Target(
+            id=rock.id, pixel=_dataset_pixel(rec, c0), mask=rock.mask, centroid_arm_m=centroid,
+            distance_cm=dist, orientation_deg=orient,
+            size_five_point_cm2=five.size_cm2 if five is not None else float("nan"),
+            size_cloud_cm2=1e4 * cloud.footprint_area_m2, length_cm=100 * cloud.length_m,
+            width_cm=100 * cloud.width_m, height_cm=100 * cloud.height_m, sv=svs[rock.id],
+            in_rigid_workspace=rigid, touches_border=rock.touches_border, notes=target_notes,
+            five_points=five.five_points if five is not None else None, five_point=five, cloud=cloud,
+            centroid_five_point_arm_m=five_arm, distance_five_point_cm=d5, orientation_five_point_deg=o5,
+            pixel_count=rock.pixel_count, beyond_reach=beyond,
+        ))
+    if reach_cm is not None and targets and all(t.beyond_reach for t in targets):
+        notes.append(f"every rock is beyond the arm's reach ({reach_cm:.0f} cm)")
+    targets.notes = notes
+    return targets

@@ -1,0 +1,140 @@
+"""Segmentation on analytic scenes (tests/test_rocks_synthetic.py): ground, rocks, and the awkward cases."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.segment import GroundModel, segment_rocks
+from test_rocks_synthetic import Ellipsoid, Scene, Shadow, build, three_rocks
+
+
+def iou(a, b):
+    return (a & b).sum() / max(1, (a | b).sum())
+
+
+def best_label(mask, labels):
+    counts = np.bincount(labels[mask], minlength=labels.max() + 1)
+    counts[0] = 0
+    return int(np.argmax(counts))
+
+
+@pytest.fixture(scope="module")
+def three():
+    rec, truth, labels = build(three_rocks(shadows=[Shadow((0.3, 1.35), 0.1), Shadow((-0.2, 0.75), 0.06)]))
+    return rec, truth, labels, segment_rocks(rec, disparity_noise_px=0)
+
+
+def test_finds_each_rock_once_with_its_mask(three):
+    rec, _, labels, seg = three
+    assert len(seg.rocks) == 3
+    found = sorted(best_label(r.mask, labels) for r in seg.rocks)
+    assert found == [1, 2, 3]
+    for rock in seg.rocks:
+        k = best_label(rock.mask, labels)
+        assert iou(rock.mask, labels == k) > 0.85
+        assert len(rock.points_arm) == np.isfinite(rec.points_camera[rock.mask]).all(axis=1).sum()
+        assert rock.colors.shape == rock.points_arm.shape and 0 <= rock.colors.min() <= rock.colors.max() <= 1
+        assert not rock.touches_border
+
+
+def test_ids_are_in_raster_order_of_the_first_mask_pixel(three):
+    *_, seg = three
+    firsts = [int(np.argmax(r.mask.ravel())) for r in seg.rocks]
+    assert [r.id for r in seg.rocks] == [1, 2, 3] and firsts == sorted(firsts)
+
+
+def test_the_ground_model_fits_the_flat_ground(three):
+    rec, _, labels, seg = three
+    ground_points = rec.points_arm()[(labels == 0) & np.isfinite(rec.points_camera).all(axis=2)]
+    assert np.abs(seg.ground.height(ground_points)).max() < 0.005
+    assert seg.ground.normal @ [0, 0, 1] > 0.999
+
+
+def test_a_shadow_is_ground_not_a_rock(three):
+    """Shadows painted on the ground are dark but flat: no rock mask may cover them."""
+    rec, _, labels, seg = three
+    gray = rec.left[..., 0]
+    dark_ground = (labels == 0) & (gray < 60) & np.isfinite(rec.points_camera).all(axis=2)
+    assert dark_ground.sum() > 200  # the shadows really are in view
+    for rock in seg.rocks:
+        assert (rock.mask & dark_ground).sum() == 0
+
+
+def test_tiny_rocks_are_dropped_with_a_note():
+    scene = three_rocks()
+    scene.rocks.append(Ellipsoid((-0.1, 0.62), (0.018, 0.018, 0.05)))  # 3.6 cm across: below 5 cm
+    rec, _, labels = build(scene)
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert (labels == 4).sum() > 40  # big enough in pixels; dropped for its physical size
+    assert len(seg.rocks) == 3 and all(best_label(r.mask, labels) != 4 for r in seg.rocks)
+    assert any("tiny" in note for note in seg.notes)
+
+
+def test_a_rock_cut_by_the_border_is_kept_and_flagged():
+    scene = Scene(rocks=[Ellipsoid((-0.9, 1.2), (0.15, 0.1, 0.08))])
+    rec, _, labels = build(scene)
+    assert (labels[:, 0] == 1).any()  # the scene really cuts it
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert len(seg.rocks) == 1 and seg.rocks[0].touches_border
+    assert any("border" in note for note in seg.notes)
+
+
+def test_touching_rocks_side_by_side_are_split():
+    scene = Scene(rocks=[Ellipsoid((-0.11, 1.1), (0.12, 0.09, 0.09), sink=0.1),
+                         Ellipsoid((0.11, 1.1), (0.12, 0.09, 0.09), sink=0.1)])
+    rec, _, labels = build(scene)
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert len(seg.rocks) == 2
+    assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 2]
+    for rock in seg.rocks:
+        assert iou(rock.mask, labels == best_label(rock.mask, labels)) > 0.8
+
+
+def test_a_rock_in_front_of_another_is_cut_along_the_depth_jump():
+    scene = Scene(rocks=[Ellipsoid((0.0, 0.95), (0.10, 0.08, 0.12), sink=0.0),
+                         Ellipsoid((0.02, 1.17), (0.16, 0.10, 0.10), sink=0.0)])
+    rec, _, labels = build(scene)
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 2]
+
+
+def test_distant_terrain_and_sky_are_ignored():
+    # a rock 5 m away (beyond 2 x the 2.3 m reach) and sky above the horizon: no rocks, a note
+    scene = Scene(rocks=[Ellipsoid((0.0, 5.0), (0.3, 0.3, 0.3))], pitch_deg=12)
+    rec, _, labels = build(scene)
+    assert (labels == 1).sum() > 40 and np.isnan(rec.points_camera).any()
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert seg.rocks == []
+    assert any("distant terrain" in note for note in seg.notes)
+
+
+def test_undulating_terrain_gives_no_false_rocks():
+    scene = three_rocks(undulation_m=0.03)
+    rec, _, labels = build(scene)
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 2, 3]
+    ground = rec.points_arm()[(labels == 0) & np.isfinite(rec.points_camera).all(axis=2)]
+    residual = seg.ground.height(ground)
+    plane_only = GroundModel.plane(seg.ground.normal, seg.ground.offset).height(ground)
+    assert np.percentile(np.abs(residual), 95) < 0.5 * np.percentile(np.abs(plane_only), 95)
+
+
+def test_noisy_disparity_still_finds_the_rocks():
+    rec, _, labels = build(three_rocks(), disparity_noise_px=0.1, seed=3)
+    seg = segment_rocks(rec, disparity_noise_px=0.1)
+    assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 2, 3]
+
+
+def test_no_rocks_and_no_points_give_valid_output_with_notes():
+    rec, _, _ = build(Scene(rocks=[]))
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert seg.rocks == [] and any("no rocks" in note for note in seg.notes)
+    rec.points_camera[:] = np.nan
+    seg = segment_rocks(rec)
+    assert seg.rocks == [] and any("no ground" in note for note in seg.notes)
+
+
+def test_ground_model_height_is_distance_along_the_normal():
+    model = GroundModel.plane([0, 0, 2.0], 1.0)  # z = -0.5
+    np.testing.assert_allclose(model.height(np.array([[3.0, -1.0, 0.25], [0, 0, -0.5]])), [0.75, 0.0])
+    np.testing.assert_allclose(model.local_normal([0, 0, 0]), [0, 0, 1])
