@@ -44,6 +44,8 @@ class Reconstruction:
     """(N, 3) float32 fused multi-view points in the `left` camera frame (multi-view only; None for a pair)."""
     cloud_colors: np.ndarray | None = None
     """(N, 3) uint8 RGB of `cloud_points`."""
+    T_world_from_camera: np.ndarray | None = None
+    """4x4 (multi-view): the model's world frame <- the `left` camera frame (metric after SfM scaling)."""
 
     def to_left_pixels(self, uv: np.ndarray) -> np.ndarray:
         """Dataset left-image pixels (N, 2) -> pixels of `left` (the identity unless we rectified)."""

@@ -119,7 +119,7 @@ def _fillable_holes(measured: np.ndarray, max_hole_fraction: float, max_fill_px:
 def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_disparities: int, *,
                   block_size: int, lr_tolerance: float, wls_lambda: float, wls_sigma: float,
                   speckle_fraction: float, fill: bool, max_hole_fraction: float,
-                  max_fill_px: float) -> StereoResult:
+                  max_fill_px: float, uniqueness: int = 0, min_texture: float = 0.0) -> StereoResult:
     import cv2.ximgproc as ximgproc
 
     height, width = left.shape[:2]
@@ -132,13 +132,19 @@ def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_d
     # Our own left-right check and speckle filter replace SGBM's, which would punch holes before the fill.
     matcher = cv2.StereoSGBM_create(
         minDisparity=int(min_disparity), numDisparities=num_disparities, blockSize=block_size,
-        P1=8 * area, P2=32 * area, disp12MaxDiff=-1, uniquenessRatio=0, speckleWindowSize=0,
+        P1=8 * area, P2=32 * area, disp12MaxDiff=-1, uniquenessRatio=int(uniqueness), speckleWindowSize=0,
         preFilterCap=63, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
     right_matcher = ximgproc.createRightMatcher(matcher)
     disp_left = matcher.compute(padded_left, padded_right)
     disp_right = right_matcher.compute(padded_right, padded_left)
 
     measured = _left_right_consistent(disp_left, disp_right, min_disparity, lr_tolerance)[:, pad:pad + width]
+    if min_texture > 0:
+        # A blank patch (a black backdrop, a saturated sky) matches anywhere: no measurement there.
+        gray = _gray(left).astype(np.float32)
+        mean = cv2.blur(gray, (block_size + 2, block_size + 2))
+        variance = cv2.blur(gray * gray, (block_size + 2, block_size + 2)) - mean * mean
+        measured[np.sqrt(np.maximum(variance, 0)) < min_texture] = np.nan
     speckle = int(round(speckle_fraction * height * width))
     measured = _remove_speckles(measured, speckle, 2.0)
     is_measured = np.isfinite(measured)
@@ -172,6 +178,7 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
                                wls_lambda: float = 8000.0, wls_sigma: float = 1.5,
                                speckle_fraction: float = 100 / 350_000, fill: bool = True,
                                max_hole_fraction: float = 0.01, max_fill_fraction: float = 0.03,
+                               uniqueness: int = 0, min_texture: float = 0.0,
                                full_resolution_levels: int = FULL_RESOLUTION_LEVELS) -> StereoResult:
     """`compute_disparity` with the confidence and the measured mask (see the module docstring).
 
@@ -187,7 +194,7 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     right = np.ascontiguousarray(right)
     options = dict(block_size=block_size, lr_tolerance=lr_tolerance, wls_lambda=wls_lambda, wls_sigma=wls_sigma,
                    speckle_fraction=speckle_fraction, fill=fill, max_hole_fraction=max_hole_fraction,
-                   max_fill_px=max_fill_fraction * left.shape[1])
+                   max_fill_px=max_fill_fraction * left.shape[1], uniqueness=uniqueness, min_texture=min_texture)
     num_disparities = _round16(num_disparities)
     if num_disparities <= full_resolution_levels or min(left.shape[:2]) < 64:
         return _single_scale(left, right, min_disparity, num_disparities, **options)

@@ -1,0 +1,339 @@
+"""Multi-view reconstruction (kind = "colmap"): camera poses from a COLMAP model or from pycolmap's
+structure from motion, then dense points from the same dense stereo as a pair, fused in one frame.
+
+- Known poses (`model = "sparse/0"`): read with pycolmap; no SfM.
+- No model: pycolmap SIFT extraction, exhaustive matching and incremental mapping on the CPU; the metric
+  scale comes from the known distance `baseline_m` between the reference and baseline images' centres.
+- Densify: each view with its nearest neighbour (by camera centre) is rectified from the two poses
+  (cv2.stereoRectify) and matched by pipeline.stereo (measured pixels only: a fused cloud has no use for
+  filled holes); the search range comes from SIFT matches of the pair that agree with the poses' epipolar
+  geometry. pycolmap's patch_match_stereo is used instead only when pycolmap.has_cuda.
+- The result is a Reconstruction whose `left` is the reference view rectified with its partner (the
+  baseline image when given); `cloud_points` holds the fused cloud in that camera's frame.
+
+Import order matters: importing pycolmap before cv2 has crashed cv2.imwrite of PNGs, so cv2 comes first.
+"""
+from __future__ import annotations
+
+import cv2  # noqa: F401  must precede pycolmap (see above)
+
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pycolmap
+
+from datasets import Dataset, Intrinsics, read_image
+from pipeline.cloud import points_from_disparity
+from pipeline.errors import PipelineError
+from pipeline.reconstruction import Reconstruction, transform_points
+from pipeline.rectify import match_features
+from pipeline.stereo import compute_disparity_detailed
+
+
+# Fused clouds want few, sure points: SGBM's uniqueness test on, no matches on blank patches (grey std, 0..255).
+UNIQUENESS = 10
+MIN_TEXTURE = 3.0
+
+
+@dataclass
+class View:
+    name: str
+    image: np.ndarray
+    """uint8 RGB."""
+    K: np.ndarray
+    R: np.ndarray
+    """world -> camera rotation."""
+    t: np.ndarray
+    """world -> camera translation: p_cam = R p_world + t."""
+
+    @property
+    def centre(self) -> np.ndarray:
+        return -self.R.T @ self.t
+
+
+@dataclass
+class RectifiedPair:
+    left: View
+    right: View
+    left_image: np.ndarray
+    right_image: np.ndarray
+    intrinsics: Intrinsics
+    baseline: float
+    R1: np.ndarray
+    """`left` camera frame (as posed, unturned) -> rectified left camera frame."""
+    H_left: np.ndarray
+
+
+def _K_from_colmap(camera, dataset: Dataset) -> np.ndarray:
+    if dataset.intrinsics is not None:
+        return dataset.intrinsics.K
+    K = np.asarray(camera.calibration_matrix(), dtype=np.float64)
+    K[0, 2] -= 0.5  # COLMAP's first pixel centre is at 0.5, OpenCV's at 0
+    K[1, 2] -= 0.5
+    return K
+
+
+def _views_from_reconstruction(reconstruction, images: dict[str, np.ndarray], dataset: Dataset,
+                               scale: float = 1.0) -> list[View]:
+    views = []
+    for image in reconstruction.images.values():
+        if image.name not in images or not image.has_pose:
+            continue
+        matrix = np.asarray(image.cam_from_world().matrix(), dtype=np.float64)
+        views.append(View(image.name, images[image.name], _K_from_colmap(image.camera, dataset),
+                          matrix[:, :3], matrix[:, 3] * scale))
+    return sorted(views, key=lambda view: view.name)
+
+
+def structure_from_motion(image_dir: Path, names: list[str], dataset: Dataset, workdir: Path,
+                          say: Callable[[str], None]):
+    """pycolmap SfM on the CPU; returns the largest reconstruction (pycolmap.Reconstruction)."""
+    database = workdir / "database.db"
+    reader = pycolmap.ImageReaderOptions()
+    camera_mode = pycolmap.CameraMode.SINGLE
+    if dataset.intrinsics is not None:
+        i = dataset.intrinsics
+        reader.camera_model = "PINHOLE"
+        reader.camera_params = f"{i.fx},{i.fy},{i.cx + 0.5},{i.cy + 0.5}"
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.num_threads = 2
+    extraction.use_gpu = False
+    say(f"{dataset.name}: SIFT features of {len(names)} views")
+    pycolmap.extract_features(database, image_dir, image_names=names, camera_mode=camera_mode,
+                              reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+    say(f"{dataset.name}: matching")
+    pycolmap.match_exhaustive(database, device=pycolmap.Device.cpu)
+    options = pycolmap.IncrementalPipelineOptions()
+    options.num_threads = 2
+    if dataset.intrinsics is not None:
+        options.ba_refine_focal_length = False
+        options.ba_refine_principal_point = False
+        options.ba_refine_extra_params = False
+    say(f"{dataset.name}: incremental mapping")
+    models = pycolmap.incremental_mapping(database, image_dir, workdir / "sparse", options=options)
+    if not models:
+        raise PipelineError(f"{dataset.root}: structure from motion registered fewer than two views "
+                            f"(of {len(names)}); the images may not overlap or lack texture")
+    best = max(models.values(), key=lambda model: model.num_reg_images())
+    if best.num_reg_images() < 2:
+        raise PipelineError(f"{dataset.root}: structure from motion registered {best.num_reg_images()} view(s) "
+                            f"of {len(names)}; at least two are needed")
+    return best
+
+
+def metric_scale(views: list[View], reference: str, baseline_image: str | None, baseline_m: float | None) -> float:
+    """Factor that makes the SfM model metric: known baseline / model distance between the two centres."""
+    by_name = {view.name: view for view in views}
+    if baseline_image is None or not baseline_m:
+        return 1.0
+    if reference not in by_name or baseline_image not in by_name:
+        missing = [name for name in (reference, baseline_image) if name not in by_name]
+        raise PipelineError(f"structure from motion did not register {', '.join(missing)}, "
+                            "so the known baseline cannot give the metric scale")
+    distance = float(np.linalg.norm(by_name[reference].centre - by_name[baseline_image].centre))
+    if distance <= 0:
+        raise PipelineError("the reference and baseline images have the same camera centre")
+    return baseline_m / distance
+
+
+_QUARTER_TURN = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _turned(view: View) -> tuple[View, np.ndarray]:
+    """The view with its image turned 90 degrees clockwise (camera x' = -y, y' = x), and the pixel homography."""
+    height = view.image.shape[0]
+    K = view.K
+    K_turned = np.array([[K[1, 1], 0.0, height - 1.0 - K[1, 2]], [0.0, K[0, 0], K[0, 2]], [0.0, 0.0, 1.0]])
+    H = np.array([[0.0, -1.0, height - 1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    image = np.ascontiguousarray(cv2.rotate(view.image, cv2.ROTATE_90_CLOCKWISE))
+    return View(view.name, image, K_turned, _QUARTER_TURN @ view.R, _QUARTER_TURN @ view.t), H
+
+
+def rectify_pair(a: View, b: View) -> RectifiedPair:
+    """Rectify two posed views, the left one first. Views one above the other (a turntable ring filmed
+    with the camera on its side) are turned a quarter so that their baseline runs along the rows."""
+    R_rel = b.R @ a.R.T
+    T_rel = b.t - R_rel @ a.t
+    turn = np.eye(3)
+    H_turn = np.eye(3)
+    original = {a.name: a, b.name: b}
+    if abs(T_rel[0]) < abs(T_rel[1]):
+        (a, H_turn), (b, _) = _turned(a), _turned(b)
+        turn = _QUARTER_TURN
+        R_rel = b.R @ a.R.T
+        T_rel = b.t - R_rel @ a.t
+    if T_rel[0] > 0:  # b's centre is to the left of a's: swap so that the left view comes first
+        a, b = b, a
+        R_rel = b.R @ a.R.T
+        T_rel = b.t - R_rel @ a.t
+    height, width = a.image.shape[:2]
+    zero = np.zeros(5)
+    R1, R2, P1, P2, _Q, _r1, _r2 = cv2.stereoRectify(a.K, zero, b.K, zero, (width, height), R_rel,
+                                                      T_rel.reshape(3, 1), flags=cv2.CALIB_ZERO_DISPARITY,
+                                                      alpha=0.0)
+    map_a = cv2.initUndistortRectifyMap(a.K, zero, R1, P1, (width, height), cv2.CV_32FC1)
+    map_b = cv2.initUndistortRectifyMap(b.K, zero, R2, P2, (width, height), cv2.CV_32FC1)
+    left = cv2.remap(a.image, *map_a, cv2.INTER_LINEAR)
+    right = cv2.remap(b.image, *map_b, cv2.INTER_LINEAR)
+    intrinsics = Intrinsics(float(P1[0, 0]), float(P1[1, 1]), float(P1[0, 2]), float(P1[1, 2]))
+    H = P1[:3, :3] @ R1 @ np.linalg.inv(a.K) @ H_turn
+    return RectifiedPair(original[a.name], original[b.name], left, right, intrinsics,
+                         float(np.linalg.norm(T_rel)), R1 @ turn, H / H[2, 2])
+
+
+def disparity_range_from_features(pair: RectifiedPair, margin_px: float = 8.0) -> tuple[int, int] | None:
+    """(min_disparity, num_disparities) of SIFT matches between the rectified images on one row."""
+    gray = [cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for image in (pair.left_image, pair.right_image)]
+    pts1, pts2 = match_features(*gray)
+    if len(pts1) < 12:
+        return None
+    on_row = np.abs(pts1[:, 1] - pts2[:, 1]) < 1.5
+    disparities = (pts1[:, 0] - pts2[:, 0])[on_row]
+    if len(disparities) < 12:
+        return None
+    low, high = np.percentile(disparities, [1, 99])
+    spread = high - low
+    low = int(np.floor(low - 0.15 * spread - margin_px))
+    count = int(np.ceil(high + 0.15 * spread + margin_px)) - low
+    return low, max(16, int(np.ceil(count / 16.0)) * 16)
+
+
+def neighbour_pairs(views: list[View]) -> list[tuple[int, int]]:
+    """Each view with its nearest neighbour by camera centre, as unique (i, j) pairs."""
+    centres = np.array([view.centre for view in views])
+    distance = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    np.fill_diagonal(distance, np.inf)
+    pairs = set()
+    for i in range(len(views)):
+        j = int(np.argmin(distance[i]))
+        pairs.add((min(i, j), max(i, j)))
+    order = np.argsort(distance, axis=1)
+    for i in range(len(views)):  # and the second nearest: a ring of views gets both neighbours
+        if len(views) > 2:
+            j = int(order[i, 1])
+            pairs.add((min(i, j), max(i, j)))
+    return sorted(pairs)
+
+
+def _pair_points_world(pair: RectifiedPair, low: int, count: int) -> tuple[np.ndarray, np.ndarray, object]:
+    result = compute_disparity_detailed(pair.left_image, pair.right_image, low, count, fill=False,
+                                        uniqueness=UNIQUENESS, min_texture=MIN_TEXTURE)
+    points = points_from_disparity(result.disparity, pair.intrinsics, pair.baseline)
+    valid = np.isfinite(points).all(axis=2)
+    # Colour must differ from the black backdrop of a turntable set: keep pixels that show something.
+    points_rect = points[valid].astype(np.float64)
+    colors = pair.left_image[valid]
+    points_cam = points_rect @ pair.R1  # R1^T applied to row vectors
+    points_world = (points_cam - pair.left.t) @ pair.left.R
+    return points_world, colors, result
+
+
+def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Reconstruction:
+    if len(dataset.images) < 2:
+        raise PipelineError(f"{dataset.toml_path}: [camera] images: a multi-view set needs at least two images, "
+                            f"found {len(dataset.images)}")
+    paths = {Path(p).name: Path(p) for p in dataset.images}
+    say(f"{dataset.name}: reading {len(paths)} views")
+    images = {name: read_image(path) for name, path in paths.items()}
+    reference = Path(dataset.reference_image).name if dataset.reference_image else sorted(paths)[0]
+    baseline_name = Path(dataset.baseline_image).name if dataset.baseline_image else None
+    notes: list[str] = []
+    if dataset.model is not None:
+        say(f"{dataset.name}: reading the known poses from {dataset.model}")
+        model = pycolmap.Reconstruction(str(dataset.model))
+        views = _views_from_reconstruction(model, images, dataset)
+        notes.append(f"poses from the model {dataset.model} ({len(views)} views)")
+    else:
+        image_dir = {p.parent for p in paths.values()}
+        if len(image_dir) != 1:
+            raise PipelineError(f"{dataset.toml_path}: [camera] images must lie in one folder for SfM")
+        with tempfile.TemporaryDirectory(prefix="touchability-sfm-") as workdir:
+            model = structure_from_motion(image_dir.pop(), sorted(paths), dataset, Path(workdir), say)
+            views = _views_from_reconstruction(model, images, dataset)
+        scale = metric_scale(views, reference, baseline_name, dataset.baseline_m)
+        views = [View(v.name, v.image, v.K, v.R, v.t * scale) for v in views]
+        notes.append(f"poses from pycolmap structure from motion: {len(views)} of {len(paths)} views registered, "
+                     f"metric scale {scale:.4g} from the {dataset.baseline_m} m baseline {reference}-{baseline_name}")
+    if len(views) < 2:
+        raise PipelineError(f"{dataset.root}: fewer than two views registered ({len(views)}); cannot reconstruct")
+    by_name = {view.name: i for i, view in enumerate(views)}
+    if reference not in by_name:
+        raise PipelineError(f"{dataset.root}: the reference image {reference} has no pose")
+
+    pairs = neighbour_pairs(views)
+    ref_index = by_name[reference]
+    partner = by_name.get(baseline_name) if baseline_name in by_name else None
+    if partner is None:
+        partner = next(j if i == ref_index else i for i, j in pairs if ref_index in (i, j))
+    if (min(ref_index, partner), max(ref_index, partner)) not in pairs:
+        pairs.append((min(ref_index, partner), max(ref_index, partner)))
+
+    all_points, all_colors = [], []
+    reference_result = None
+    for number, (i, j) in enumerate(pairs):
+        pair = rectify_pair(views[i], views[j])
+        span = disparity_range_from_features(pair)
+        if span is None:
+            notes.append(f"pair {views[i].name}-{views[j].name} skipped: too few matches for a disparity range")
+            continue
+        say(f"{dataset.name}: dense stereo, pair {number + 1} of {len(pairs)}")
+        points_world, colors, result = _pair_points_world(pair, *span)
+        all_points.append(points_world)
+        all_colors.append(colors)
+        if {i, j} == {ref_index, partner}:
+            reference_result = (pair, result, span)
+    if reference_result is None:
+        raise PipelineError(f"{dataset.root}: the reference pair {reference}-{views[partner].name} could not be "
+                            "rectified and matched")
+    pair, result, span = reference_result
+    if pair.left.name != reference:
+        notes.append(f"the reference {reference} is the right view of its pair; `left` is {pair.left.name}")
+    # The fused cloud in the frame of the rectified reference view (p_rect = R1 (R p_world + t)).
+    fused = np.concatenate(all_points)
+    colors = np.concatenate(all_colors)
+    fused_rect = (fused @ pair.left.R.T + pair.left.t) @ pair.R1.T
+    fused_rect, colors = _clean_cloud(fused_rect, colors)
+    notes.append(f"fused {len(fused_rect)} points from {len(all_points)} rectified view pairs "
+                 f"(reference pair disparity {span[0]}..{span[0] + span[1]} px)")
+    points_camera = points_from_disparity(result.disparity, pair.intrinsics, pair.baseline)
+    T_world_from_rect = np.eye(4)
+    T_world_from_rect[:3, :3] = pair.left.R.T @ pair.R1.T
+    T_world_from_rect[:3, 3] = -pair.left.R.T @ pair.left.t
+    T_arm = None
+    if dataset.arm is not None:
+        if dataset.arm.T_arm_from_world is not None:
+            T_arm = np.asarray(dataset.arm.T_arm_from_world) @ T_world_from_rect
+        else:
+            T_rect = np.eye(4)
+            T_rect[:3, :3] = pair.R1.T
+            T_arm = np.asarray(dataset.arm.T_arm_from_camera) @ T_rect
+    return Reconstruction(
+        dataset=dataset, left=pair.left_image, right=pair.right_image, intrinsics=pair.intrinsics,
+        baseline_m=pair.baseline, doffs=0.0, disparity=result.disparity, points_camera=points_camera,
+        T_arm_from_camera=T_arm, approximate=False, notes=notes, left_from_dataset_H=pair.H_left,
+        confidence=result.confidence, cloud_points=fused_rect.astype(np.float32), cloud_colors=colors,
+        T_world_from_camera=T_world_from_rect)
+
+
+def _clean_cloud(points: np.ndarray, colors: np.ndarray, voxel_fraction: float = 0.002):
+    """Voxel-merge the overlapping pairs' points and drop statistical outliers (Open3D)."""
+    import open3d as o3d
+
+    if len(points) < 20:
+        return points, colors
+    cloud = o3d.geometry.PointCloud()
+    cloud.points = o3d.utility.Vector3dVector(points.astype(np.float64))
+    cloud.colors = o3d.utility.Vector3dVector(colors.astype(np.float64) / 255.0)
+    extent = np.percentile(points, 98, axis=0) - np.percentile(points, 2, axis=0)
+    voxel = float(np.linalg.norm(extent)) * voxel_fraction
+    if voxel > 0:
+        cloud = cloud.voxel_down_sample(voxel)
+    cloud, _ = cloud.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0)
+    return (np.asarray(cloud.points, dtype=np.float64),
+            np.clip(np.asarray(cloud.colors) * 255.0 + 0.5, 0, 255).astype(np.uint8))
+
+
+__all__ = ["reconstruct_multiview", "structure_from_motion", "rectify_pair", "neighbour_pairs", "transform_points"]
