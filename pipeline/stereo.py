@@ -242,6 +242,17 @@ def disparity_from_depth(depth_m: float, fx: float, baseline_m: float, doffs: fl
     return fx * baseline_m / depth_m - doffs
 
 
+def _ground_z_arm(dataset) -> float:
+    """Arm-frame Z of the ground: [terrain] ground_z_arm_m, else -[render] arm_shoulder_height_m, else 0."""
+    extra = dataset.extra if isinstance(dataset.extra, dict) else {}
+    terrain, render = extra.get("terrain"), extra.get("render")
+    if isinstance(terrain, dict) and "ground_z_arm_m" in terrain:
+        return float(terrain["ground_z_arm_m"])
+    if isinstance(render, dict) and "arm_shoulder_height_m" in render:
+        return -float(render["arm_shoulder_height_m"])
+    return 0.0
+
+
 def disparity_range(dataset, *, intrinsics=None, baseline_m: float | None = None,
                     T_arm_from_camera: np.ndarray | None = None, image_size: tuple[int, int] | None = None,
                     max_rock_height_m: float = 0.3, margin: float = 1.15) -> tuple[int, int, str]:
@@ -250,9 +261,9 @@ def disparity_range(dataset, *, intrinsics=None, baseline_m: float | None = None
     The camera arguments default to the dataset's; pass those of the rectified pair when rectified here.
     Geometry: the nearest thing the camera sees is where the rays of the bottom image corners meet a plane
     `max_rock_height_m` above the ground (rock tops); its disparity times `margin` tops the range. The
-    ground is at arm-frame Z = `ground_z_arm_m` of the dataset's [terrain] table when given, else at
-    the shoulder's height (Z = 0), which overstates how near the ground is: a wider search, never a
-    lost rock. Without an arm the range is a quarter of the image width.
+    ground is at arm-frame Z = `ground_z_arm_m` of the dataset's [terrain] table, or minus the
+    `arm_shoulder_height_m` of its [render] table, else at the shoulder's height (Z = 0), which overstates
+    how near the ground is: a wider search, never a lost rock. Without an arm the range is a quarter of the image width.
     """
     width, height = image_size or dataset.image_size
     if dataset.num_disparities:
@@ -265,8 +276,7 @@ def disparity_range(dataset, *, intrinsics=None, baseline_m: float | None = None
         dataset.arm.T_arm_from_camera if dataset.arm is not None else None)
     if intrinsics is not None and baseline and T is not None:
         T = np.asarray(T, dtype=np.float64)
-        terrain = dataset.extra.get("terrain", {}) if isinstance(dataset.extra, dict) else {}
-        ground_z = float(terrain.get("ground_z_arm_m", 0.0)) if isinstance(terrain, dict) else 0.0
+        ground_z = _ground_z_arm(dataset)
         plane_z = ground_z + max_rock_height_m
         origin = T[:3, 3]
         if origin[2] > plane_z + 0.05:
