@@ -144,7 +144,7 @@ def _run_dask(paths, out_root, job, settings, scheduler, display) -> dict:
 class _Progress:
     """An overall bar over datasets and one bar per running dataset over its stages (tqdm)."""
 
-    STAGES = ("load", "reconstruct", "segment", "measure", "score", "write")
+    STAGES = ("load", "reconstruct", "segment", "measure", "score", "write", "report")
 
     def __init__(self, paths: list[str], enabled: bool):
         self.enabled = enabled

@@ -70,12 +70,12 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
     Artists carry gids for checking: "target-<id>" (the rock's circle), "touchable-<id>" (its ring),
     "label-<id>", "sector-<name>-<side>", "reach", "rigid-workspace".
     """
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle, Patch, Wedge
 
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(10, 7.5), layout="constrained")
+    if ax is None:  # a bare Figure, not pyplot: no global state, safe in threads (Dask workers)
+        ax = Figure(figsize=(10, 7.5), layout="constrained").add_subplot()
     fig = ax.figure
     reach_m = results.get("arm_reach_m")
     reach_cm = 100.0 * reach_m if reach_m else None
@@ -106,10 +106,10 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
                         linestyle="-.", gid="rigid-workspace"))
     ax.plot([0], [0], marker="P", markersize=11, color="k", zorder=5)
     ax.annotate("arm base O", (0, 0), xytext=(6, -14), textcoords="offset points", fontsize=8)
-    ax.annotate("", xy=(0, 0.18 * extent), xytext=(0, 0.02 * extent),
+    # The heading as a small compass in the lower left, clear of the targets.
+    ax.annotate("", xy=(-0.9 * extent, -0.1 * extent), xytext=(-0.9 * extent, -0.3 * extent),
                 arrowprops=dict(arrowstyle="->", color="k", linewidth=1.2))
-    ax.annotate("+Y heading", (0, 0.18 * extent), xytext=(4, 2), textcoords="offset points", fontsize=8)
-
+    ax.text(-0.88 * extent, -0.12 * extent, "+Y: rover heading", fontsize=8, va="top")
     colours = sv_colors()
     min_diameter = MIN_DIAMETER_FRACTION * 2 * extent
     for target in sorted(targets, key=lambda t: -t["size_cm2"]):  # big ones first, small ones drawn on top
@@ -155,19 +155,11 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
 
 def save_ranked_map(results: Mapping, destination, dpi: int = 110) -> None:
     """Draw and write the map as PNG atomically."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     from reports.atomic import atomic_path
 
     fig = draw_ranked_map(results)
-    try:
-        with atomic_path(destination) as temporary:
-            fig.savefig(temporary, dpi=dpi, metadata={"Software": None})
-    finally:
-        plt.close(fig)
+    with atomic_path(destination) as temporary:
+        fig.savefig(temporary, dpi=dpi, metadata={"Software": None}, bbox_inches="tight")
 
 
 def _cylinder_centre_m(cylinder) -> tuple[float, float]:

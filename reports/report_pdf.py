@@ -103,11 +103,8 @@ def membership_figure():
 def write_report(destination, results: Mapping, image: np.ndarray | None, overlays: Sequence[Mapping],
                  membership=membership_figure) -> None:
     """Write report.pdf atomically. `membership` returns the membership-function figure (None: page omitted)."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
     from matplotlib.backends.backend_pdf import PdfPages
+    from matplotlib.figure import Figure  # not pyplot: no global state, safe in threads (Dask workers)
 
     from reports.atomic import atomic_path
     from reports.ranked_map import draw_ranked_map
@@ -118,7 +115,8 @@ def write_report(destination, results: Mapping, image: np.ndarray | None, overla
         with PdfPages(temporary, metadata={"CreationDate": None, "Title": f"touchability: {name}"}) as pdf:
             if image is not None:
                 height, width = image.shape[:2]
-                fig, ax = plt.subplots(figsize=(11, 11 * height / width + 0.6), layout="constrained")
+                fig = Figure(figsize=(11, 11 * height / width + 0.6), layout="constrained")
+                ax = fig.add_subplot()
                 draw_left_image(ax, image, overlays)
                 ax.set_title(f"{name}: rocks, their five points (P1-P4 dots, C0 cross) and rank", fontsize=11)
                 _save(pdf, fig)
@@ -127,7 +125,7 @@ def write_report(destination, results: Mapping, image: np.ndarray | None, overla
             rows = table_rows(results)
             pages = [rows[i:i + ROWS_PER_PAGE] for i in range(0, len(rows), ROWS_PER_PAGE)] or [[]]
             for number, page in enumerate(pages, 1):
-                fig = plt.figure(figsize=(11, 8.5))
+                fig = Figure(figsize=(11, 8.5))
                 suffix = f" ({number}/{len(pages)})" if len(pages) > 1 else ""
                 settings = results.get("settings", {})
                 draw_table(fig, results, page, f"{name}: targets, sized by {settings.get('sizing', '?')}, "
@@ -136,7 +134,7 @@ def write_report(destination, results: Mapping, image: np.ndarray | None, overla
             figure = membership() if membership is not None else None
             if figure is not None:
                 _save(pdf, figure)
-            fig = plt.figure(figsize=(11, 8.5))
+            fig = Figure(figsize=(11, 8.5))
             fig.text(0.05, 0.95, _notes_text(results), va="top", family="monospace", fontsize=8, wrap=True)
             _save(pdf, fig)
 
@@ -161,9 +159,8 @@ def _notes_text(results: Mapping) -> str:
 
 
 def _save(pdf, fig) -> None:
-    import matplotlib.pyplot as plt
+    pdf.savefig(fig)
+    if fig.canvas.manager is not None:  # a pyplot figure (the membership plot may be one): release it
+        import matplotlib.pyplot as plt
 
-    try:
-        pdf.savefig(fig)
-    finally:
         plt.close(fig)

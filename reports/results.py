@@ -15,7 +15,10 @@
               "size_method": "cloud" | "five-point",   # the sizing that fed size_cm2 (settings.sizing unless
                                                        # it failed for this rock: then the other, with a note)
               "reason": null | "beyond reach" | ..., "touches_border": bool, "notes": [str],
-              "truth": null | {"id", "size_cm2", "length_cm", "width_cm", "height_cm", "distance_cm"}}]}
+              "distance_five_point_cm", "orientation_five_point_deg",  # from the five-point C0 (null if unmatched)
+              "pixel_count",                                          # the rock's pixels in the left image
+              "truth": null | {"id", "area_cm2", "length_cm", "width_cm", "height_cm", "distance_cm",
+                               "orientation_deg", "sv"}}]}          # rendered scenes: the matched truth rock
 ```
 Units: cm, cm^2, degrees, percent (tindex), metres for `centroid_arm_m` and `arm_reach_m`. Frames: the arm
 frame of datasets/README.md. `size_cm2` is the size the fuzzy system was given (`settings.sizing`). rank 1 is the

@@ -37,7 +37,11 @@ _ROOT = Path(__file__).resolve().parents[1]
 def run_dataset(path: str, out_root: str, settings: dict, progress: Callable[[str], None] | None = None) -> dict:
     """The batch job (reports/batch.py): run one dataset folder and write its outputs; return a summary dict."""
     import datasets
-    import open3d  # noqa: F401  (imported before the clock starts: timings.json shows the stages' own work)
+    # Imported before the clock starts, so timings.json shows the stages' own work.
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.backends.backend_pdf  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+    import open3d  # noqa: F401
 
     import pipeline.reconstruct  # noqa: F401
     import pipeline.segment  # noqa: F401
@@ -116,7 +120,7 @@ def _run_loaded(dataset, out_dir: Path, settings: dict, stage: "_Stages") -> dic
     results = build_results(dataset, reconstruction, segmentation, targets, settings)
     validate(results)
     stage("write")
-    write_outputs(out_dir, results, reconstruction, segmentation, targets)
+    write_outputs(out_dir, results, reconstruction, segmentation, targets, stage)
     stage.done()
     write_json(out_dir / "timings.json", {"seconds": stage.seconds()})
     (out_dir / "error.txt").unlink(missing_ok=True)  # the error of an earlier failed run no longer holds
@@ -126,7 +130,7 @@ def _run_loaded(dataset, out_dir: Path, settings: dict, stage: "_Stages") -> dic
 
 def build_results(dataset, reconstruction, segmentation, targets, settings: dict) -> dict:
     """The results.json dict (reports/results.py) of one dataset."""
-    notes = list(dict.fromkeys([*reconstruction.notes, *segmentation.notes]))
+    notes = list(dict.fromkeys([*reconstruction.notes, *segmentation.notes, *getattr(targets, "notes", [])]))
     results = {
         "schema": SCHEMA,
         "dataset": dataset.name,
@@ -145,7 +149,7 @@ def build_results(dataset, reconstruction, segmentation, targets, settings: dict
     }
     if dataset.arm is None or not targets:
         return results
-    truth = _truth_matcher(dataset, reconstruction)
+    truth = _truth_matcher(dataset, targets)
     pairs = [(_target_record(target, settings["sizing"]), target) for target in targets]
     unsizable = [record["id"] for record, _ in pairs if record["size_cm2"] is None]
     if unsizable:
@@ -229,6 +233,9 @@ def _target_record(target, sizing: str) -> dict:
         "centroid_arm_m": [clean_number(v, 5) for v in np.asarray(target.centroid_arm_m, dtype=float).reshape(3)],
         "distance_cm": clean_number(target.distance_cm, 3),
         "orientation_deg": clean_number(target.orientation_deg, 3),
+        "distance_five_point_cm": clean_number(getattr(target, "distance_five_point_cm", None), 3),
+        "orientation_five_point_deg": clean_number(getattr(target, "orientation_five_point_deg", None), 3),
+        "pixel_count": int(getattr(target, "pixel_count", 0) or 0),
         "size_cm2": size,
         "size_method": method,
         "size_five_point_cm2": five,
@@ -254,39 +261,46 @@ def _segment_record(rock, reconstruction) -> dict:
             "touches_border": bool(rock.touches_border)}
 
 
-def _truth_matcher(dataset, reconstruction):
-    """target -> its truth rock's figures (the label under most of its mask), or None without truth."""
-    if not dataset.truth:
+def _truth_matcher(dataset, targets):
+    """target -> its truth rock's figures, or None (no truth, or no truth rock matches it).
+
+    Matching is pipeline.study's: by overlap with labels.png where the scene has one (and our left image is
+    the dataset's, i.e. not re-rectified), else one-to-one nearest centroids.
+    """
+    if not dataset.truth or not targets:
         return lambda target: None
-    by_id = {rock.id: rock for rock in dataset.truth}
+    from pipeline.study import match_by_centroid, match_by_labels, target_row
+
+    truth = list(dataset.truth)
+    by_label = {rock.id: rock for rock in truth}
+    matches: dict[int, object] = {}
     labels = None
-    if dataset.labels is not None and reconstruction.left_from_dataset_H is None:
+    if dataset.labels is not None:
         import cv2
 
         labels = cv2.imread(str(dataset.labels), cv2.IMREAD_UNCHANGED)
+    masks = [np.asarray(t.mask, dtype=bool) for t in targets]
+    if labels is not None and all(m.shape == labels.shape[:2] for m in masks):
+        matches = {i: by_label[label] for i, label in match_by_labels(masks, labels).items() if label in by_label}
+    else:
+        pairs = match_by_centroid([t.centroid_arm_m for t in targets], [r.centroid_arm_m for r in truth])
+        matches = {i: truth[j] for i, j in pairs.items()}
+    rows = {_id(targets[i]): (rock, target_row(targets[i], rock)) for i, rock in matches.items()}
 
     def match(target):
-        rock = None
-        mask = np.asarray(target.mask, dtype=bool)
-        if labels is not None and labels.shape[:2] == mask.shape:
-            ids, counts = np.unique(labels[mask], return_counts=True)
-            keep = ids != 0
-            if keep.any():
-                rock = by_id.get(int(ids[keep][np.argmax(counts[keep])]))
-        if rock is None:  # nearest truth pixel to the target's pixel
-            pixel = np.asarray(target.pixel, dtype=float)
-            rock = min(dataset.truth, key=lambda r: float(np.hypot(*(np.asarray(r.pixel) - pixel))))
-        centroid = np.asarray(rock.centroid_arm_m, dtype=float)
-        return {"id": int(rock.id), "size_cm2": clean_number(rock.length_m * rock.width_m * 1e4, 3),
-                "footprint_area_cm2": clean_number(rock.footprint_area_m2 * 1e4, 3),
+        if _id(target) not in rows:
+            return None
+        rock, row = rows[_id(target)]
+        return {"id": int(rock.id), "area_cm2": clean_number(row["truth_area_cm2"], 3),
                 "length_cm": clean_number(rock.length_m * 100, 3), "width_cm": clean_number(rock.width_m * 100, 3),
                 "height_cm": clean_number(rock.height_m * 100, 3),
-                "distance_cm": clean_number(float(np.linalg.norm(centroid)) * 100, 3), "sv": clean_number(rock.sv)}
+                "distance_cm": clean_number(row["truth_distance_cm"], 3),
+                "orientation_deg": clean_number(row["truth_orientation_deg"], 3), "sv": clean_number(rock.sv)}
 
     return match
 
 
-def write_outputs(out_dir: Path, results: dict, reconstruction, segmentation, targets) -> None:
+def write_outputs(out_dir: Path, results: dict, reconstruction, segmentation, targets, stage=None) -> None:
     """Every output of one dataset, each atomically; results.json before the figures drawn from it."""
     import open3d as o3d
 
@@ -313,6 +327,8 @@ def write_outputs(out_dir: Path, results: dict, reconstruction, segmentation, ta
             stale.unlink()
     write_text(out_dir / "results.json", dumps_json(results))
     save_ranked_map(results, out_dir / "ranked_map.png")
+    if stage is not None:
+        stage("report")
     write_report(out_dir / "report.pdf", results, reconstruction.left, _overlays(results, segmentation, targets))
 
 

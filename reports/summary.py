@@ -102,10 +102,6 @@ def score_paper_tables(paper_dir: Path | None = None, threshold: float = 80.0) -
 
 def write_summary(out_root: str | Path, outcomes: Sequence, *, paper_dir: Path | None = None) -> None:
     """Write out_root/summary.csv and out_root/summary.pdf for the outcomes of a batch."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
     from matplotlib.backends.backend_pdf import PdfPages
 
     out_root = Path(out_root)
@@ -116,23 +112,17 @@ def write_summary(out_root: str | Path, outcomes: Sequence, *, paper_dir: Path |
         with PdfPages(temporary, metadata={"CreationDate": None, "Title": "touchability batch summary"}) as pdf:
             for draw in (lambda: _overview_page(loaded), lambda: _study_page(study_rows(rows)),
                          lambda: _paper_page(paper_dir)):
-                fig = draw()
-                pdf.savefig(fig)
-                plt.close(fig)
+                pdf.savefig(draw())
             for outcome, results in loaded:
                 if results is not None and "/rendered/" not in Path(outcome.path).as_posix() + "/":
-                    fig = _scene_page(out_root / outcome.name, results)
-                    pdf.savefig(fig)
-                    plt.close(fig)
-            fig = _failures_page(loaded)
-            pdf.savefig(fig)
-            plt.close(fig)
+                    pdf.savefig(_scene_page(out_root / outcome.name, results))
+            pdf.savefig(_failures_page(loaded))
 
 
 def _text_page(title: str, lines: list[str]):
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
-    fig = plt.figure(figsize=(11, 8.5))
+    fig = Figure(figsize=(11, 8.5))
     fig.suptitle(title, fontsize=13)
     fig.text(0.04, 0.92, "\n".join(lines) or "(none)", va="top", family="monospace", fontsize=8)
     return fig
@@ -155,9 +145,9 @@ def _overview_page(loaded):
 
 
 def _study_page(rows: list[dict]):
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
-    fig = plt.figure(figsize=(11, 8.5), layout="constrained")
+    fig = Figure(figsize=(11, 8.5), layout="constrained")
     fig.suptitle(f"Sizing: five-point vs point cloud vs truth ({len(rows)} rocks with truth)", fontsize=13)
     if not rows:
         fig.text(0.5, 0.5, "no dataset in this batch has truth (rendered scenes do)", ha="center")
@@ -206,10 +196,10 @@ def _study_text(study) -> str:
 
 
 def _paper_page(paper_dir):
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     tables = score_paper_tables(paper_dir)
-    fig = plt.figure(figsize=(11, 8.5))
+    fig = Figure(figsize=(11, 8.5))
     fig.suptitle("The paper's tables scored by our fuzzy system, beside the published TIndex", fontsize=13)
     for index, table in enumerate(tables):
         ax = fig.add_subplot(len(tables), 1, index + 1)
@@ -227,11 +217,14 @@ def _paper_page(paper_dir):
 
 
 def _scene_page(out_dir: Path, results: dict):
-    import matplotlib.pyplot as plt
+    import matplotlib.image
+
+    from matplotlib.figure import Figure
 
     from datasets import read_pfm
 
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 6), layout="constrained")
+    fig = Figure(figsize=(11, 6), layout="constrained")
+    left, right = fig.subplots(1, 2)
     fig.suptitle(f"{results['dataset']}: {len(results['segments'])} rocks segmented"
                  + (", approximate geometry" if results["approximate"] else ""), fontsize=12)
     disparity = read_pfm(out_dir / "disparity.pfm")
@@ -239,7 +232,7 @@ def _scene_page(out_dir: Path, results: dict):
     fig.colorbar(image, ax=left, shrink=0.7, label="disparity (px)")
     left.set_title(f"disparity ({np.isfinite(disparity).mean() * 100:.0f}% of pixels)", fontsize=10)
     left.set_axis_off()
-    right.imshow(plt.imread(out_dir / "ranked_map.png"))
+    right.imshow(matplotlib.image.imread(out_dir / "ranked_map.png"))
     right.set_axis_off()
     right.set_title("ranked map" if results["scored"] else f"not scored: {results['reason'][:60]}...", fontsize=9)
     return fig
