@@ -78,10 +78,10 @@ def rig_for(reach_m: float, width: int) -> Rig:
     fx = 1000.0 * width / 1024.0
     if reach_m >= 1.6:
         return Rig(fx=fx, baseline_m=0.42, camera_height_m=1.9, camera_behind_m=0.6, pitch_deg=45.0,
-                   arm_height_m=0.8, rock_diameter_m=(0.10, 0.60),
+                   arm_height_m=0.8, rock_diameter_m=(0.10, 0.50),
                    in_reach_m=(0.55, min(2.0, 0.92 * reach_m)), beyond_m=(reach_m + 0.15, reach_m + 1.1))
     return Rig(fx=fx, baseline_m=0.30, camera_height_m=1.1, camera_behind_m=0.35, pitch_deg=50.0,
-               arm_height_m=0.45, rock_diameter_m=(0.05, 0.32),
+               arm_height_m=0.45, rock_diameter_m=(0.06, 0.30),
                in_reach_m=(0.3, 0.85 * reach_m), beyond_m=(reach_m + 0.1, reach_m + 0.55))
 
 
