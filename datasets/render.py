@@ -584,12 +584,12 @@ def render_scene(spec: SceneSpec, out_dir: str | Path, *, overwrite: bool = True
                 continue
             geometry = rock_truth(rock, scene.ground, truth_rng)
             centroid_arm = (T_arm_from_world @ np.append(geometry["centroid_world_m"], 1.0))[:3]
+            length, width = round(geometry["length_m"], 6), round(geometry["width_m"], 6)
             truth_rocks.append({
                 "id": rock.id, "pixel": list(_interior_pixel(mask)),
                 "centroid_arm_m": [round(float(x), 6) for x in centroid_arm],
-                "length_m": round(geometry["length_m"], 6), "width_m": round(geometry["width_m"], 6),
-                "height_m": round(geometry["height_m"], 6),
-                "footprint_area_m2": round(geometry["footprint_area_m2"], 8), "sv": rock.sv,
+                "length_m": length, "width_m": width, "height_m": round(geometry["height_m"], 6),
+                "footprint_area_m2": length * width, "sv": rock.sv,
                 "visible_pixels": visible,
                 "distance_from_arm_cm": round(float(np.linalg.norm(centroid_arm)) * 100, 2),
                 "within_reach": bool(np.linalg.norm(centroid_arm) <= spec.reach_m),
