@@ -326,3 +326,19 @@ def test_cli_reports_a_dataset_error_with_exit_code_2(tmp_path, capsys):
     message = capsys.readouterr().err
     assert "scenes.toml" in message and "scene[0].seed" in message and "integer" in message
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_middlebury_downloader_parses_calib_and_says_when_offline(tmp_path, monkeypatch, capsys):
+    import tomllib
+
+    from datasets import download_middlebury
+
+    calib = download_middlebury.parse_calib((DATASETS / "middlebury2014_Q" / "Adirondack" / "calib.txt").read_text())
+    assert calib["baseline"] == 176.252 and calib["doffs"] == 53.271 and calib["ndisp"] == 73
+    camera = tomllib.loads(download_middlebury.dataset_toml("Adirondack", calib))["camera"]
+    shipped = load(DATASETS / "middlebury2014_Q" / "Adirondack")
+    assert camera["fx"] == shipped.intrinsics.fx and camera["baseline_m"] == shipped.baseline_m
+    monkeypatch.setattr(download_middlebury, "BASE_URL", "http://127.0.0.1:9/nothing")
+    assert download_middlebury.main(["--out", str(tmp_path), "--scenes", "Piano"]) == 1
+    assert "needs internet" in capsys.readouterr().err
+    assert not list(tmp_path.rglob("*.part"))
