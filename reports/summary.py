@@ -21,8 +21,10 @@ from reports.atomic import atomic_path, write_text
 CSV_COLUMNS = (
     "dataset", "status", "error", "approximate", "id", "rank", "tindex", "touchable", "in_rigid_workspace", "reason",
     "size_cm2", "size_method", "size_five_point_cm2", "size_cloud_cm2", "length_cm", "width_cm", "height_cm",
-    "distance_cm", "orientation_deg", "sv", "x_m", "y_m", "z_m", "u", "v", "touches_border",
-    "truth_id", "truth_size_cm2", "truth_length_cm", "truth_width_cm", "truth_height_cm", "truth_distance_cm",
+    "distance_cm", "orientation_deg", "distance_five_point_cm", "orientation_five_point_deg", "sv",
+    "x_m", "y_m", "z_m", "u", "v", "pixel_count", "touches_border",
+    "truth_id", "truth_area_cm2", "truth_length_cm", "truth_width_cm", "truth_height_cm", "truth_distance_cm",
+    "truth_orientation_deg",
 )
 PAPER_TABLES = {"table1.csv": ("Table 1 / Table 3 (simulation)", 230.0), "table4.csv": ("Table 4 (Schunk arm)", 100.0)}
 _ROOT = Path(__file__).resolve().parents[1]
@@ -53,8 +55,8 @@ def target_rows(loaded) -> list[dict]:
             row = {"dataset": results["dataset"], "status": outcome.status, "error": None,
                    "approximate": results["approximate"], "x_m": x, "y_m": y, "z_m": z, "u": u, "v": v,
                    **{k: target.get(k) for k in CSV_COLUMNS if k in target},
-                   **{f"truth_{k}": truth.get(k) for k in ("id", "size_cm2", "length_cm", "width_cm", "height_cm",
-                                                            "distance_cm")}}
+                   **{f"truth_{k}": truth.get(k) for k in ("id", "area_cm2", "length_cm", "width_cm", "height_cm",
+                                                            "distance_cm", "orientation_deg")}}
             rows.append(row)
     return rows
 
@@ -69,11 +71,19 @@ def write_csv(destination: Path, rows: list[dict]) -> None:
 
 
 def study_rows(rows: list[dict]) -> list[dict]:
-    """The targets that have a truth rock, in the form pipeline.study.sizing_study reads."""
-    return [{"dataset": r["dataset"], "id": r["id"], "size_five_point_cm2": r.get("size_five_point_cm2"),
-             "size_cloud_cm2": r.get("size_cloud_cm2"), "truth_size_cm2": r["truth_size_cm2"],
-             "distance_cm": r.get("distance_cm"), "truth_distance_cm": r.get("truth_distance_cm")}
-            for r in rows if r.get("truth_size_cm2") is not None]
+    """The targets matched to a truth rock, in the row format of pipeline.study.sizing_study."""
+    def number(value):
+        return np.nan if value is None else float(value)
+
+    return [{"dataset": r["dataset"], "target_id": r["id"], "truth_id": r["truth_id"],
+             "truth_area_cm2": number(r["truth_area_cm2"]), "truth_distance_cm": number(r["truth_distance_cm"]),
+             "truth_orientation_deg": number(r["truth_orientation_deg"]),
+             "five_point_area_cm2": number(r.get("size_five_point_cm2")),
+             "five_point_distance_cm": number(r.get("distance_five_point_cm")),
+             "five_point_orientation_deg": number(r.get("orientation_five_point_deg")),
+             "cloud_area_cm2": number(r.get("size_cloud_cm2")), "cloud_distance_cm": number(r.get("distance_cm")),
+             "cloud_orientation_deg": number(r.get("orientation_deg"))}
+            for r in rows if r.get("truth_area_cm2") is not None]
 
 
 def score_paper_tables(paper_dir: Path | None = None, threshold: float = 80.0) -> list[dict]:
@@ -145,54 +155,69 @@ def _overview_page(loaded):
 
 
 def _study_page(rows: list[dict]):
+    """Scatter of each method against the truth, error against range, and sizing_study's medians by class."""
     from matplotlib.figure import Figure
 
+    from pipeline.study import sizing_study
+
     fig = Figure(figsize=(11, 8.5), layout="constrained")
-    fig.suptitle(f"Sizing: five-point vs point cloud vs truth ({len(rows)} rocks with truth)", fontsize=13)
+    fig.suptitle(f"Sizing: five-point vs point cloud vs truth ({len(rows)} rocks matched to a truth rock)",
+                 fontsize=13)
     if not rows:
         fig.text(0.5, 0.5, "no dataset in this batch has truth (rendered scenes do)", ha="center")
         return fig
-    try:
-        from pipeline.study import sizing_study
-    except ImportError:  # TODO(issue 5): the rocks helper's study lands in pipeline/study.py
-        sizing_study = None
-    study = sizing_study(rows) if sizing_study is not None else None
+    study = sizing_study(rows)
     axes = fig.subplots(2, 2)
-    truth = np.array([r["truth_size_cm2"] for r in rows], dtype=float)
-    for ax, key, label, colour in ((axes[0, 0], "size_five_point_cm2", "five-point", "tab:orange"),
-                                   (axes[0, 1], "size_cloud_cm2", "point cloud", "tab:blue")):
-        measured = np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
+    truth = np.array([r["truth_area_cm2"] for r in rows], dtype=float)
+    distance = np.array([r["truth_distance_cm"] for r in rows], dtype=float)
+    for ax, method, label, colour in ((axes[0, 0], "five_point", "five-point", "tab:orange"),
+                                      (axes[0, 1], "cloud", "point cloud", "tab:blue")):
+        measured = np.array([r[f"{method}_area_cm2"] for r in rows], dtype=float)
         ok = np.isfinite(measured)
-        ax.scatter(truth[ok], measured[ok], s=14, color=colour, label=f"{label} ({ok.sum()} of {len(rows)})")
-        top = np.nanmax(np.r_[truth, measured[ok]]) * 1.1
+        ax.scatter(truth[ok], measured[ok], s=14, color=colour, label=f"{label} ({ok.sum()} of {len(rows)} sized)")
+        top = float(np.nanmax(np.r_[truth, measured[ok]])) * 1.1
         ax.plot([0, top], [0, top], color="k", linewidth=0.8, label="= truth")
-        if ok.any():
-            error = np.median(np.abs(measured[ok] - truth[ok]) / truth[ok]) * 100
-            ax.set_title(f"{label}: median |error| {error:.1f}%", fontsize=10)
+        median = study["methods"][method]["all"]["area_abs_rel_error_median"]
+        ax.set_title(f"{label}: median |size error| "
+                     + ("-" if median is None else f"{100 * median:.1f}%"), fontsize=10)
         ax.set_xlabel("true size (cm\u00b2)")
         ax.set_ylabel(f"{label} size (cm\u00b2)")
         ax.legend(fontsize=8)
-    text_ax = axes[1, 0]
-    text_ax.set_axis_off()
-    text_ax.text(0, 1, _study_text(study), va="top", family="monospace", fontsize=7)
+        axes[1, 1].scatter(distance[ok], 100 * (measured[ok] / truth[ok] - 1), s=12, color=colour, label=label)
     ax = axes[1, 1]
-    distance = np.array([np.nan if r["distance_cm"] is None else r["distance_cm"] for r in rows], dtype=float)
-    for key, label, colour in (("size_five_point_cm2", "five-point", "tab:orange"),
-                               ("size_cloud_cm2", "point cloud", "tab:blue")):
-        measured = np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
-        ax.scatter(distance, (measured - truth) / truth * 100, s=12, color=colour, label=label)
     ax.axhline(0, color="k", linewidth=0.8)
-    ax.set_xlabel("distance (cm)")
+    ax.set_xlabel("true distance (cm)")
     ax.set_ylabel("size error (%)")
-    ax.set_title("error by range", fontsize=10)
+    ax.set_title("size error by range", fontsize=10)
     ax.legend(fontsize=8)
+    axes[1, 0].set_axis_off()
+    axes[1, 0].text(0, 1, _study_text(study), va="top", family="monospace", fontsize=7.5)
     return fig
 
 
-def _study_text(study) -> str:
-    if study is None:
-        return "pipeline.study.sizing_study is not available in this build"
-    return json.dumps(study, indent=1, default=str)[:3000]
+def _study_text(study: dict) -> str:
+    """sizing_study's medians as a small table: rows = all / size classes / range classes, per method."""
+    def cell(stats, key, scale=1.0):
+        value = stats.get(key)
+        return "    -" if value is None else f"{scale * value:5.1f}"
+
+    lines = ["median |size error| %, distance error cm, orientation error deg (n)",
+             f"{'':<16}{'five-point':^24}{'point cloud':^24}"]
+    methods = study["methods"]
+    groups = [("all", methods["five_point"]["all"], methods["cloud"]["all"])]
+    for kind in ("by_size", "by_range"):
+        for name in methods["cloud"][kind]:
+            groups.append((f"{kind[3:]} {name}", methods["five_point"][kind][name], methods["cloud"][kind][name]))
+    for name, five, cloud in groups:
+        parts = []
+        for stats in (five, cloud):
+            parts.append(f"{cell(stats, 'area_abs_rel_error_median', 100)} {cell(stats, 'distance_error_cm_median')} "
+                         f"{cell(stats, 'orientation_error_deg_median')} ({stats['n']:>2})")
+        lines.append(f"{name:<16}{parts[0]:<24}{parts[1]:<24}")
+    sizes = ", ".join(f"{k} {v[0]:g}-{'' if v[1] is None else f'{v[1]:g}'}" for k, v in study["size_classes_cm2"].items())
+    ranges = ", ".join(f"{k} {v[0]:g}-{'' if v[1] is None else f'{v[1]:g}'}" for k, v in study["range_classes_cm"].items())
+    lines += ["", f"size classes (cm\u00b2, true): {sizes}", f"range classes (cm, true): {ranges}"]
+    return "\n".join(lines)
 
 
 def _paper_page(paper_dir):

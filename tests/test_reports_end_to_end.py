@@ -1,0 +1,148 @@
+"""`touchability run` end to end on a shipped rendered scene: files, schema, ranks, determinism, skip-unchanged,
+a batch with a corrupt dataset, and Dask / process workers giving the serial results.
+
+Real stages throughout (OpenCV SGBM, Open3D, the fuzzy system, matplotlib); the scene is datasets/rendered/
+bench-stereo-a (`make datasets`; rendered here from datasets/scenes.toml if it is missing).
+"""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reports.cli import main
+from reports.results import validate
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE = "bench-stereo-a"
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory) -> Path:
+    shipped = ROOT / "datasets" / "rendered" / SCENE
+    if (shipped / "dataset.toml").is_file():
+        return shipped
+    from datasets.render import read_scene_list, render_scene
+
+    spec = next(s for s in read_scene_list(ROOT / "datasets" / "scenes.toml") if s.name == SCENE)
+    return render_scene(spec, tmp_path_factory.mktemp("rendered") / SCENE)
+
+
+@pytest.fixture(scope="module")
+def batch(scene, tmp_path_factory):
+    """One batch: the rendered scene and a copy of it whose left image is corrupt, with --summary."""
+    data = tmp_path_factory.mktemp("data")
+    corrupt = data / "corrupt-scene"
+    shutil.copytree(scene, corrupt)
+    toml = corrupt / "dataset.toml"
+    toml.write_text(toml.read_text().replace(f'name = "{SCENE}"', 'name = "corrupt-scene"'))
+    (corrupt / "left.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00" * 64)  # a PNG header and nothing else
+    out = tmp_path_factory.mktemp("out")
+    code = main(["run", str(scene), str(corrupt), "--out", str(out), "--summary", "--no-progress"])
+    return {"code": code, "out": out, "scene": scene, "corrupt": corrupt}
+
+
+def test_batch_with_a_corrupt_dataset_finishes_the_others_and_fails(batch):
+    out = batch["out"]
+    assert batch["code"] == 1
+    outcomes = {o["name"]: o for o in json.loads((out / "batch.json").read_text())["outcomes"]}
+    assert outcomes[SCENE]["status"] == "done"
+    assert outcomes["corrupt-scene"]["status"] == "failed"
+    assert "left.png" in outcomes["corrupt-scene"]["error"]
+    summary_csv = (out / "summary.csv").read_text()
+    assert "corrupt-scene,failed," in summary_csv and summary_csv.count(f"{SCENE},done,") >= 1
+    assert (out / "summary.pdf").read_bytes().startswith(b"%PDF")
+    assert not (out / "corrupt-scene" / "results.json").exists()
+
+
+def test_run_writes_every_output_with_a_valid_schema(batch):
+    folder = batch["out"] / SCENE
+    for name in ("results.json", "disparity.pfm", "cloud.ply", "ranked_map.png", "report.pdf", "timings.json"):
+        assert (folder / name).is_file() and (folder / name).stat().st_size > 0, name
+    results = json.loads((folder / "results.json").read_text())
+    validate(results)
+    assert results["dataset"] == SCENE and results["scored"] and results["arm_reach_m"] == pytest.approx(1.0)
+    targets = results["targets"]
+    assert targets, "the rendered scene has rocks: some must be scored"
+    assert [t["rank"] for t in targets] == list(range(1, len(targets) + 1))
+    assert all(0 <= t["tindex"] <= 100 for t in targets)
+    # one point cloud per segmented rock, and a truth match for most targets (a rendered scene)
+    segment_ids = {str(s["id"]) for s in results["segments"]}
+    assert {p.stem for p in (folder / "rocks").glob("*.ply")} == segment_ids
+    assert {str(t["id"]) for t in targets} <= segment_ids
+    assert sum(t["truth"] is not None for t in targets) >= len(targets) // 2
+
+    import open3d as o3d
+
+    from datasets import load, read_pfm
+
+    width, height = load(batch["scene"]).image_size
+    assert read_pfm(folder / "disparity.pfm").shape == (height, width)
+    assert len(o3d.io.read_point_cloud(str(folder / "cloud.ply")).points) > 1000
+    assert not list(folder.rglob(".*.tmp*"))  # no temporary file left behind
+
+
+def test_second_run_is_identical_and_an_unchanged_dataset_is_skipped(batch, capsys):
+    out, scene = batch["out"], batch["scene"]
+    first = (out / SCENE / "results.json").read_bytes()
+    assert main(["run", str(scene), "--out", str(out), "--force", "--no-progress"]) == 0
+    assert "done" in capsys.readouterr().out
+    assert (out / SCENE / "results.json").read_bytes() == first  # recomputed from scratch, byte-identical
+    stamp = (out / SCENE / "results.json").stat().st_mtime_ns
+    assert main(["run", str(scene), "--out", str(out), "--no-progress"]) == 0
+    assert "skipped" in capsys.readouterr().out
+    assert (out / SCENE / "results.json").stat().st_mtime_ns == stamp
+    # a changed setting is a changed result: it reruns
+    assert main(["run", str(scene), "--out", str(out), "--threshold", "5", "--no-progress"]) == 0
+    assert "done" in capsys.readouterr().out
+    results = json.loads((out / SCENE / "results.json").read_text())
+    assert results["settings"]["threshold"] == 5.0
+    assert [t["touchable"] for t in results["targets"]] == [t["tindex"] > 5 for t in results["targets"]]
+
+
+def test_bad_options_and_a_bad_single_dataset_exit_2(tmp_path, scene, capsys):
+    assert main(["run", str(scene), "--out", str(tmp_path), "--threshold", "120"]) == 2
+    assert "--threshold" in capsys.readouterr().err
+    assert main(["run", str(tmp_path / "nowhere"), "--out", str(tmp_path)]) == 2
+    assert "nowhere" in capsys.readouterr().err
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "dataset.toml").write_text('name = "bad"\nkind = "stereo"\n')
+    assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
+    assert "camera" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # nothing written before the inputs were checked
+
+
+@pytest.mark.slow
+def test_dask_and_process_workers_give_the_serial_results(batch, tmp_path):
+    from distributed import LocalCluster
+
+    from reports.batch import run_batch
+    from reports.run import run_dataset
+
+    paths = [batch["scene"], batch["corrupt"]]
+    settings = {"threshold": 80.0, "default_sv": 0.0, "sizing": "cloud", "force": True}
+    serial = (batch["out"] / SCENE / "results.json").read_bytes()
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        outcomes = run_batch(paths, tmp_path / "dask", run_dataset, settings, scheduler=cluster.scheduler_address,
+                             progress=False)
+    assert [o.status for o in outcomes] == ["done", "failed"]
+    assert (tmp_path / "dask" / SCENE / "results.json").read_bytes() == serial
+    outcomes = run_batch(paths, tmp_path / "procs", run_dataset, settings, workers=2, progress=False)
+    assert [o.status for o in outcomes] == ["done", "failed"]
+    assert (tmp_path / "procs" / SCENE / "results.json").read_bytes() == serial
+
+
+@pytest.mark.slow
+def test_five_point_sizing_feeds_the_five_point_size(batch, tmp_path):
+    assert main(["run", str(batch["scene"]), "--out", str(tmp_path), "--sizing", "five-point", "--no-progress"]) == 0
+    results = json.loads((tmp_path / SCENE / "results.json").read_text())
+    validate(results)
+    for target in results["targets"]:
+        expected = target["size_five_point_cm2"] if target["size_method"] == "five-point" else target["size_cloud_cm2"]
+        assert target["size_cm2"] == expected
+    assert any(t["size_method"] == "five-point" for t in results["targets"])
+    assert np.isfinite([t["tindex"] for t in results["targets"]]).all()
