@@ -78,14 +78,25 @@ def _K_from_colmap(camera, dataset: Dataset) -> np.ndarray:
 
 def _views_from_reconstruction(reconstruction, images: dict[str, np.ndarray], dataset: Dataset,
                                scale: float = 1.0) -> list[View]:
+    """Posed views, named like the keys of `images` (a model's image names may be paths or bare names)."""
+    by_basename = {Path(name).name: name for name in images}
     views = []
     for image in reconstruction.images.values():
-        if image.name not in images or not image.has_pose:
+        name = image.name if image.name in images else by_basename.get(Path(image.name).name)
+        if name is None or not image.has_pose:
             continue
         matrix = np.asarray(image.cam_from_world().matrix(), dtype=np.float64)
-        views.append(View(image.name, images[image.name], _K_from_colmap(image.camera, dataset),
+        views.append(View(name, images[name], _K_from_colmap(image.camera, dataset),
                           matrix[:, :3], matrix[:, 3] * scale))
     return sorted(views, key=lambda view: view.name)
+
+
+def _relative_name(path: Path, root: Path) -> str:
+    path = Path(path)
+    try:
+        return path.resolve().relative_to(Path(root).resolve()).as_posix()
+    except ValueError:
+        return path.name
 
 
 def structure_from_motion(image_dir: Path, names: list[str], dataset: Dataset, workdir: Path,
@@ -152,9 +163,10 @@ def _turned(view: View) -> tuple[View, np.ndarray]:
     return View(view.name, image, K_turned, _QUARTER_TURN @ view.R, _QUARTER_TURN @ view.t), H
 
 
-def rectify_pair(a: View, b: View) -> RectifiedPair:
+def rectify_pair(a: View, b: View, alpha: float = 0.0) -> RectifiedPair:
     """Rectify two posed views, the left one first. Views one above the other (a turntable ring filmed
-    with the camera on its side) are turned a quarter so that their baseline runs along the rows."""
+    with the camera on its side) are turned a quarter so that their baseline runs along the rows.
+    alpha: cv2.stereoRectify's, 0 = only valid pixels (zoomed in), 1 = every source pixel kept."""
     R_rel = b.R @ a.R.T
     T_rel = b.t - R_rel @ a.t
     turn = np.eye(3)
@@ -173,7 +185,7 @@ def rectify_pair(a: View, b: View) -> RectifiedPair:
     zero = np.zeros(5)
     R1, R2, P1, P2, _Q, _r1, _r2 = cv2.stereoRectify(a.K, zero, b.K, zero, (width, height), R_rel,
                                                       T_rel.reshape(3, 1), flags=cv2.CALIB_ZERO_DISPARITY,
-                                                      alpha=0.0)
+                                                      alpha=alpha)
     map_a = cv2.initUndistortRectifyMap(a.K, zero, R1, P1, (width, height), cv2.CV_32FC1)
     map_b = cv2.initUndistortRectifyMap(b.K, zero, R2, P2, (width, height), cv2.CV_32FC1)
     left = cv2.remap(a.image, *map_a, cv2.INTER_LINEAR)
@@ -187,7 +199,7 @@ def rectify_pair(a: View, b: View) -> RectifiedPair:
 def disparity_range_from_features(pair: RectifiedPair, margin_px: float = 8.0) -> tuple[int, int] | None:
     """(min_disparity, num_disparities) of SIFT matches between the rectified images on one row."""
     gray = [cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for image in (pair.left_image, pair.right_image)]
-    pts1, pts2 = match_features(*gray)
+    pts1, pts2 = match_features(*gray, max_features=3000)
     if len(pts1) < 12:
         return None
     on_row = np.abs(pts1[:, 1] - pts2[:, 1]) < 1.5
@@ -235,11 +247,12 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
     if len(dataset.images) < 2:
         raise PipelineError(f"{dataset.toml_path}: [camera] images: a multi-view set needs at least two images, "
                             f"found {len(dataset.images)}")
-    paths = {Path(p).name: Path(p) for p in dataset.images}
+    paths = {_relative_name(Path(p), dataset.root): Path(p) for p in dataset.images}
     say(f"{dataset.name}: reading {len(paths)} views")
     images = {name: read_image(path) for name, path in paths.items()}
-    reference = Path(dataset.reference_image).name if dataset.reference_image else sorted(paths)[0]
-    baseline_name = Path(dataset.baseline_image).name if dataset.baseline_image else None
+    reference = _relative_name(Path(dataset.reference_image), dataset.root) if dataset.reference_image \
+        else sorted(paths)[0]
+    baseline_name = _relative_name(Path(dataset.baseline_image), dataset.root) if dataset.baseline_image else None
     notes: list[str] = []
     if dataset.model is not None:
         say(f"{dataset.name}: reading the known poses from {dataset.model}")
@@ -247,11 +260,13 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
         views = _views_from_reconstruction(model, images, dataset)
         notes.append(f"poses from the model {dataset.model} ({len(views)} views)")
     else:
-        image_dir = {p.parent for p in paths.values()}
-        if len(image_dir) != 1:
+        image_dirs = {p.parent for p in paths.values()}
+        if len(image_dirs) != 1:
             raise PipelineError(f"{dataset.toml_path}: [camera] images must lie in one folder for SfM")
+        image_dir = image_dirs.pop()
         with tempfile.TemporaryDirectory(prefix="touchability-sfm-") as workdir:
-            model = structure_from_motion(image_dir.pop(), sorted(paths), dataset, Path(workdir), say)
+            model = structure_from_motion(image_dir, sorted(p.name for p in paths.values()), dataset,
+                                          Path(workdir), say)
             views = _views_from_reconstruction(model, images, dataset)
         scale = metric_scale(views, reference, baseline_name, dataset.baseline_m)
         views = [View(v.name, v.image, v.K, v.R, v.t * scale) for v in views]
@@ -274,7 +289,10 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
     all_points, all_colors = [], []
     reference_result = None
     for number, (i, j) in enumerate(pairs):
-        pair = rectify_pair(views[i], views[j])
+        is_reference = {i, j} == {ref_index, partner}
+        # The reference pair keeps every pixel of the reference view (its pixels are what science targets,
+        # truth and results name); the others keep only valid pixels.
+        pair = rectify_pair(views[i], views[j], alpha=1.0 if is_reference else 0.0)
         span = disparity_range_from_features(pair)
         if span is None:
             notes.append(f"pair {views[i].name}-{views[j].name} skipped: too few matches for a disparity range")
@@ -283,7 +301,7 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
         points_world, colors, result = _pair_points_world(pair, *span)
         all_points.append(points_world)
         all_colors.append(colors)
-        if {i, j} == {ref_index, partner}:
+        if is_reference:
             reference_result = (pair, result, span)
     if reference_result is None:
         raise PipelineError(f"{dataset.root}: the reference pair {reference}-{views[partner].name} could not be "

@@ -1,0 +1,167 @@
+"""Multi-view reconstruction: templeRing with known poses, SfM on a rendered set, import order, bad input."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import datasets
+from pipeline.errors import PipelineError
+from pipeline.reconstruct import reconstruct
+from pipeline.reconstruction import transform_points
+
+ROOT = Path(__file__).resolve().parents[1]
+TEMPLE = ROOT / "datasets" / "mview_templeRing_subset"
+RENDERED_MULTIVIEW = ROOT / "datasets" / "rendered" / "rover-multiview"
+
+
+def test_pycolmap_import_does_not_break_png_writing(tmp_path):
+    target = tmp_path / "written.png"
+    code = ("import numpy as np, pipeline.multiview, pycolmap, cv2\n"
+            f"assert cv2.imwrite({str(target)!r}, np.zeros((8, 8, 3), np.uint8))\n"
+            f"assert cv2.imread({str(target)!r}).shape == (8, 8, 3)\n")
+    completed = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert completed.returncode == 0, completed.stderr[-2000:]
+    assert target.stat().st_size > 0
+
+
+@pytest.fixture(scope="module")
+def temple():
+    ds = datasets.load(TEMPLE)
+    return ds, reconstruct(ds)
+
+
+def _world_cloud(rec):
+    return transform_points(rec.T_world_from_camera, rec.cloud_points.astype(np.float64))
+
+
+def test_temple_fused_cloud_inside_published_bounding_box(temple):
+    ds, rec = temple
+    points = _world_cloud(rec)
+    assert len(points) > 50_000
+    low, high = np.asarray(ds.bounding_box_world_m)
+    inside = np.all((points >= low) & (points <= high), axis=1)
+    assert inside.mean() >= 0.95, f"{100 * inside.mean():.1f} % of the fused points inside the box"
+    # and it is not a blob in one corner: it spans most of the box
+    extent = np.percentile(points, 99, axis=0) - np.percentile(points, 1, axis=0)
+    assert np.all(extent > 0.6 * (high - low))
+
+
+def test_temple_cloud_reprojects_onto_the_silhouette(temple):
+    import pycolmap
+
+    ds, rec = temple
+    points = _world_cloud(rec)
+    model = pycolmap.Reconstruction(str(ds.model))
+    K = ds.intrinsics.K
+    for image in model.images.values():
+        matrix = np.asarray(image.cam_from_world().matrix())
+        camera = points @ matrix[:, :3].T + matrix[:, 3]
+        uv = camera[:, :2] / camera[:, 2:] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+        gray = datasets.read_image(ds.root / image.name, grayscale=True)
+        silhouette = cv2.dilate((gray > 20).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0  # the backdrop is black
+        u, v = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
+        inside = (u >= 0) & (u < gray.shape[1]) & (v >= 0) & (v < gray.shape[0])
+        assert inside.mean() > 0.99, image.name
+        on_object = silhouette[v[inside], u[inside]].mean()
+        assert on_object > 0.93, f"{image.name}: {100 * on_object:.1f} % of the points land on the temple"
+
+
+def test_temple_reference_view_disparity_and_pixel_mapping(temple):
+    ds, rec = temple
+    assert rec.disparity.shape == rec.left.shape[:2]
+    assert np.isfinite(rec.disparity).mean() > 0.1  # the temple; the black backdrop has no estimate
+    assert rec.left_from_dataset_H is not None and not rec.approximate
+    centre = rec.to_left_pixels(np.array([[320.0, 240.0]]))
+    assert 0 <= centre[0, 0] < rec.left.shape[1] and 0 <= centre[0, 1] < rec.left.shape[0]
+
+
+def _colmap_dataset(tmp_path, images, **fields):
+    folder = tmp_path / "views"
+    folder.mkdir()
+    paths = []
+    for number, image in enumerate(images):
+        path = folder / f"{number:03d}.png"
+        cv2.imwrite(str(path), image)
+        paths.append(path)
+    (tmp_path / "dataset.toml").write_text("")
+    return datasets.Dataset(name="views", kind="colmap", root=tmp_path, intrinsics=None,
+                            image_size=(images[0].shape[1], images[0].shape[0]), images=tuple(paths),
+                            reference_image=paths[0], **fields)
+
+
+def test_a_single_view_is_an_error(tmp_path):
+    ds = _colmap_dataset(tmp_path, [np.full((60, 80, 3), 100, np.uint8)])
+    with pytest.raises(PipelineError, match="at least two"):
+        reconstruct(ds)
+
+
+def test_views_that_do_not_register_are_an_error(tmp_path):
+    rng = np.random.default_rng(3)
+    noise = [cv2.GaussianBlur(rng.integers(0, 256, (120, 160, 3), dtype=np.uint8), (5, 5), 0) for _ in range(2)]
+    ds = _colmap_dataset(tmp_path, noise)
+    with pytest.raises(PipelineError, match="fewer than two views|registered"):
+        reconstruct(ds)
+
+
+def _umeyama(source: np.ndarray, target: np.ndarray):
+    """Similarity (s, R, t) with target ~ s R source + t (least squares)."""
+    mu_s, mu_t = source.mean(0), target.mean(0)
+    a, b = source - mu_s, target - mu_t
+    U, S, Vt = np.linalg.svd(b.T @ a / len(source))
+    D = np.eye(3)
+    if np.linalg.det(U @ Vt) < 0:
+        D[2, 2] = -1
+    R = U @ D @ Vt
+    s = np.trace(np.diag(S) @ D) / a.var(0).sum()
+    return s, R, mu_t - s * R @ mu_s
+
+
+@pytest.mark.slow
+def test_sfm_without_the_model_recovers_the_rendered_cameras(tmp_path):
+    import tempfile
+
+    import pycolmap
+
+    from pipeline.multiview import _relative_name, _views_from_reconstruction, metric_scale, structure_from_motion
+
+    if not (RENDERED_MULTIVIEW / "dataset.toml").is_file():
+        pytest.skip("datasets/rendered/rover-multiview is absent: run `make datasets`")
+    ds = datasets.load(RENDERED_MULTIVIEW)
+    images = {_relative_name(p, ds.root): datasets.read_image(p) for p in ds.images}
+    with tempfile.TemporaryDirectory() as workdir:
+        model = structure_from_motion(Path(ds.images[0]).parent, sorted(Path(n).name for n in images), ds,
+                                      Path(workdir), lambda message: None)
+        found = _views_from_reconstruction(model, images, ds)
+    truth = {view.name: view.centre for view in
+             _views_from_reconstruction(pycolmap.Reconstruction(str(ds.model)), images, ds)}
+    assert len(found) == len(truth)
+    recovered = np.array([view.centre for view in found])
+    true = np.array([truth[view.name] for view in found])
+    s, R, t = _umeyama(recovered, true)
+    error = np.linalg.norm(s * recovered @ R.T + t - true, axis=1)
+    scene_size = float(np.linalg.norm(true.max(0) - true.min(0)))
+    assert error.max() <= 0.01 * scene_size, f"camera centre error {error.max():.5f} m, scene {scene_size:.3f} m"
+    # the known baseline gives the same metric scale as the alignment to the truth
+    scale = metric_scale(found, _relative_name(ds.reference_image, ds.root),
+                         _relative_name(ds.baseline_image, ds.root), ds.baseline_m)
+    assert scale == pytest.approx(s, rel=0.01)
+
+
+@pytest.mark.slow
+def test_rendered_multiview_dense_cloud_matches_the_truth():
+    if not (RENDERED_MULTIVIEW / "dataset.toml").is_file():
+        pytest.skip("datasets/rendered/rover-multiview is absent: run `make datasets`")
+    ds = datasets.load(RENDERED_MULTIVIEW)
+    rec = reconstruct(ds)
+    points_arm = rec.points_arm()
+    for rock in ds.truth:
+        u, v = np.rint(rec.to_left_pixels(np.array([rock.pixel]))[0]).astype(int)
+        point = points_arm[v, u]
+        if np.isfinite(point).all():
+            # a pixel on the rock's surface lies within the rock's size of its centroid
+            assert np.linalg.norm(point - rock.centroid_arm_m) < max(rock.length_m, 0.1)
