@@ -27,6 +27,9 @@ The recipe (every choice is a keyword of `segment_rocks`):
 7. **Shadows.** A shadow is dark ground: in 3-D it lies on the ground, so the height test removes it (test).
 8. **Tiny clusters.** Dropped when smaller than `min_pixels` pixels or `min_size_m` (5 cm) across, measured as
    the longer side of the horizontal bounding box of the rock's points. A note counts what was dropped.
+   Also dropped: low, wide regions, whose height is under `min_height_ratio` of their horizontal extent (default 0.12):
+   a terrain swell the ground model did not follow (typically at the image's edges), not a rock (loose rocks
+   stand at least ~1/5 as tall as they are wide).
 9. **Image border.** A rock whose mask touches the image border is kept and flagged `touches_border`: its size
    and centroid are then lower bounds / biased, and the report says so.
 10. **Ids** are 1..n in raster order of each mask's first pixel (top to bottom, then left to right).
@@ -179,18 +182,23 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
     keep = np.abs(r) < ransac_threshold_m
     # Coarse to fine: a loose trim first lets the surface follow undulations the plane's inliers missed,
     # the final tight trim drops everything standing above the ground (rocks) from the fit.
-    for trim in (0.05, 0.03, trim_m, trim_m):
+    for trim in (0.05, 0.03, 0.02, 0.015, trim_m, trim_m, trim_m):
         if keep.sum() < 3 * (degree + 1) * (degree + 2):
             break
         model.grid = None
         model.coefficients = np.linalg.lstsq(model._design(ab[keep]), r[keep], rcond=None)[0]
         residual = r - model._polynomial(ab)
         if grid_cell_m > 0:
-            counts = np.bincount(flat[keep], minlength=int(np.prod(shape)))
-            sums = np.bincount(flat[keep], weights=residual[keep], minlength=int(np.prod(shape)))
+            size = int(np.prod(shape))
+            counts = np.bincount(flat[keep], minlength=size)
             filled = counts >= 20
             if filled.any():
-                grid = np.where(filled, sums / np.maximum(counts, 1), 0.0).reshape(shape)
+                # per-cell median of the kept residuals (robust to stray stereo points)
+                order = np.lexsort((residual[keep], flat[keep]))
+                starts = np.r_[0, np.cumsum(counts)[:-1]]
+                middle = np.where(filled, starts + counts // 2, 0)
+                medians = residual[keep][order][np.minimum(middle, max(int(keep.sum()) - 1, 0))]
+                grid = np.where(filled, medians, 0.0).reshape(shape)
                 missing = ~filled.reshape(shape)
                 if missing.any():
                     from scipy.ndimage import distance_transform_edt
@@ -200,7 +208,9 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
                 model.grid = grid
         residual = r - model.correction(ab)
         spread = 1.4826 * np.median(np.abs(residual[keep]))
-        keep = (residual < trim) & (residual > -max(3 * spread, ransac_threshold_m))
+        # Anything far below the surface is ground the model has not reached yet (rocks stand above it);
+        # only gross outliers (10 spreads, at least 10 cm) are left out.
+        keep = (residual < trim) & (residual > -max(10 * spread, 0.10))
     return model
 
 
@@ -262,7 +272,7 @@ def _split_by_height(region: np.ndarray, heights: np.ndarray, cut_right, cut_dow
         seeds = []
         for k in range(1, count):
             part = parts == k
-            if part.sum() >= min_pixels and np.nanmax(heights[part]) - level >= max(prominence_m, 0.25 * top):
+            if part.sum() >= min_pixels and np.nanmax(heights[part]) - level >= prominence_m:
                 seeds.append(part)
         if len(seeds) >= 2:
             labels = np.zeros(region.shape, dtype=np.int32)
@@ -280,7 +290,7 @@ def _split_by_height(region: np.ndarray, heights: np.ndarray, cut_right, cut_dow
 def segment_rocks(
     rec: Reconstruction,
     *,
-    height_threshold_m: float = 0.025,
+    height_threshold_m: float = 0.015,
     low_threshold_m: float = 0.004,
     disparity_noise_px: float = 0.25,
     max_height_threshold_m: float = 0.10,
@@ -293,6 +303,7 @@ def segment_rocks(
     prominence_m: float = 0.02,
     min_pixels: int = 40,
     min_size_m: float = 0.05,
+    min_height_ratio: float = 0.12,
     grow_px: int = 25,
     seed: int = 0,
 ) -> Segmentation:
@@ -368,7 +379,7 @@ def segment_rocks(
     from scipy.ndimage import binary_fill_holes, find_objects
 
     rocks: list[RockSegment] = []
-    dropped_small = 0
+    dropped_small = dropped_swells = 0
     first_pixel = []
     for k, box in enumerate(find_objects(labels), start=1):
         if box is None:
@@ -386,11 +397,15 @@ def segment_rocks(
         if extent < min_size_m:
             dropped_small += 1
             continue
+        rock_height = float(np.nanmax(heights[inside])) if np.isfinite(heights[inside]).any() else 0.0
+        if rock_height < min_height_ratio * extent:
+            dropped_swells += 1
+            continue
         touches = bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
         rocks.append(RockSegment(
             id=0, mask=mask, points_arm=rock_points, colors=rec.left[inside].astype(np.float64) / 255.0,
             touches_border=touches, pixel_count=int(mask.sum()),
-            height_m=float(np.nanmax(heights[inside])) if np.isfinite(heights[inside]).any() else 0.0,
+            height_m=rock_height,
         ))
         first_pixel.append(int(np.argmax(mask.ravel())))
     if dropped_small:
@@ -400,6 +415,9 @@ def segment_rocks(
     rocks = [rocks[i] for i in order]
     for new_id, rock in enumerate(rocks, start=1):
         rock.id = new_id
+    if dropped_swells:
+        notes.append(f"{dropped_swells} low, wide above-ground regions taken as terrain swells, not rocks "
+                     f"(height < {min_height_ratio:g} x extent)")
     if not rocks:
         notes.append("no rocks found above the ground")
     border = sum(r.touches_border for r in rocks)

@@ -6,13 +6,15 @@ length x width, the paper's "bounding area"), its height, and its volume centroi
 
 A single stereo camera sees only the front and the top of a rock. Projecting the visible points onto the ground
 gives a footprint that is short along the viewing direction (the back flank is hidden), and the mean of the
-visible surface points sits too high and too close to the camera. `cloud_size` corrects both, on the assumption
-that a rock's footprint is roughly centrally symmetric about its summit (true for the ellipsoid-like shapes of
-loose rocks; the summit is found by fitting a paraboloid to the upper 40 % of the points):
+visible surface points sits too high and too close to the camera. `cloud_size` corrects both:
 
-1. **Hidden side by symmetry.** The visible points on the camera's side of the summit are reflected through the
-   summit's footprint position (point reflection in the ground plane, height kept); the reflected points stand
-   in for the hidden back flank. Points beyond the summit that the camera does see are kept as they are.
+1. **Hidden side by symmetry, carved by free space.** The points are cut into slices along the (horizontal)
+   viewing direction. In each slice the rock is taken as symmetric about its highest point (its ridge; for an
+   ellipsoid of any orientation the ridge is the midpoint of every such chord): the visible points on the
+   camera's side of the ridge are reflected through it (height kept) and stand in for the hidden back flank.
+   The ridge position is smoothed by a running median over three slices. Then, when a free-space test is
+   given (`seen_through_test`, from the dense depth map), every reflected point whose foot on the ground the
+   camera actually sees is dropped: the rock cannot stand where the camera sees the ground behind it.
    Without a camera position (`camera_arm_m=None`) nothing is completed.
 2. **Footprint.** `cv2.minAreaRect` of all (visible + completed) points projected on the local ground plane
    (the ground model's tangent plane under the rock). Each point is a pixel centre, so the outline lies half a
@@ -47,26 +49,59 @@ class CloudSize:
     """True when the hidden side was completed by symmetry."""
 
 
-def _summit(ab: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """Footprint position of the rock's summit: the vertex of a paraboloid fitted to its upper points."""
-    upper = h >= 0.6 * h.max()
-    top = ab[np.argsort(h)[-max(3, len(h) // 10):]].mean(axis=0)
-    if upper.sum() >= 12:
-        a, b = (ab[upper] - top).T
-        A = np.stack([np.ones_like(a), a, b, a * a, a * b, b * b], axis=-1)
-        c = np.linalg.lstsq(A, h[upper], rcond=None)[0]
-        hessian = np.array([[2 * c[3], c[4]], [c[4], 2 * c[5]]])
-        if np.all(np.linalg.eigvalsh(hessian) < 0):
-            vertex = np.linalg.solve(hessian, -c[1:3]) + top
-            lo, hi = ab[upper].min(axis=0), ab[upper].max(axis=0)
-            if np.all(vertex >= lo) and np.all(vertex <= hi):
-                return vertex
-    return top
+def _mirror_about_ridge(ab: np.ndarray, view: np.ndarray, h: np.ndarray, slices: int = 24):
+    """Per slice along the viewing direction, reflect the near-side points about the slice's highest point."""
+    across = np.array([-view[1], view[0]])
+    s, t = ab @ view, ab @ across
+    width = max(float(np.ptp(t)) / slices, 1e-3)
+    index = np.floor((t - t.min()) / width).astype(int)
+    count = index.max() + 1
+    ridge = np.full(count, np.nan)
+    for k in range(count):
+        members = np.flatnonzero(index == k)
+        if len(members):
+            top = members[h[members] >= h[members].max() - 0.002]
+            ridge[k] = s[top].mean()
+    # a ridge that wanders from slice to slice is noise: a running median over three slices
+    padded = np.r_[ridge[:1], ridge, ridge[-1:]]
+    ridge = np.nanmedian(np.stack([padded[:-2], padded[1:-1], padded[2:]]), axis=0)
+    centre_s = ridge[index]
+    near = s < centre_s
+    mirrored_s = 2 * centre_s[near] - s[near]
+    return (mirrored_s[:, None] * view + t[near][:, None] * across), h[near]
+
+
+def seen_through_test(points_camera: np.ndarray, T_arm_from_camera: np.ndarray, intrinsics, tolerance_m: float = 0.01):
+    """A callable for `cloud_size(seen_through=...)`: for arm-frame points (N, 3), True where the left camera
+    sees past the point (its pixel's measured depth is more than `tolerance_m` beyond it), i.e. the point is in
+    free space. Points outside the image, behind the camera or on pixels without depth are not free (unknown)."""
+    T_camera_from_arm = np.linalg.inv(np.asarray(T_arm_from_camera, dtype=np.float64))
+    depth = points_camera[..., 2]
+    height, width = depth.shape
+
+    def seen_through(points_arm: np.ndarray) -> np.ndarray:
+        q = np.asarray(points_arm, dtype=np.float64) @ T_camera_from_arm[:3, :3].T + T_camera_from_arm[:3, 3]
+        free = np.zeros(len(q), dtype=bool)
+        ahead = q[:, 2] > 1e-6
+        z = np.where(ahead, q[:, 2], 1.0)
+        u = np.rint(intrinsics.fx * q[:, 0] / z + intrinsics.cx).astype(np.int64)
+        v = np.rint(intrinsics.fy * q[:, 1] / z + intrinsics.cy).astype(np.int64)
+        inside = ahead & (u >= 0) & (v >= 0) & (u < width) & (v < height)
+        measured = depth[v[inside], u[inside]]
+        free[inside] = np.isfinite(measured) & (measured > q[inside, 2] + tolerance_m)
+        return free
+
+    return seen_through
 
 
 def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_hidden: bool = True,
-               pixel_size_m: float = 0.0) -> CloudSize:
-    """Size one rock from its points (N, 3) in the ground model's frame; see the module docstring."""
+               pixel_size_m: float = 0.0, seen_through=None) -> CloudSize:
+    """Size one rock from its points (N, 3) in the ground model's frame; see the module docstring.
+
+    camera_arm_m: the left camera's centre (arm frame), which tells which side is hidden; None: no completion.
+    pixel_size_m: a pixel's footprint at the rock's range (z / f), added to both sides (0: none).
+    seen_through: optional free-space test (see `seen_through_test`) that carves the completed side.
+    """
     import cv2
     from scipy.ndimage import binary_fill_holes, distance_transform_edt
 
@@ -85,17 +120,23 @@ def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_h
     h = np.clip(ground.height(points), 0.0, None)
 
     completed = False
+    n_visible = len(ab)
     if complete_hidden and camera_arm_m is not None and h.max() > 0:
-        summit = _summit(ab, h)
         camera_ab = (np.asarray(camera_arm_m, dtype=np.float64) - origin) @ frame.T
-        towards_camera = camera_ab - summit
-        if np.linalg.norm(towards_camera) > 1e-9:
-            near = (ab - summit) @ towards_camera > 0
-            ab = np.r_[ab, 2 * summit - ab[near]]
-            h = np.r_[h, h[near]]
+        view = ab.mean(axis=0) - camera_ab
+        if np.linalg.norm(view) > 1e-9:
+            hidden_ab, hidden_h = _mirror_about_ridge(ab, view / np.linalg.norm(view), h)
+            if seen_through is not None and len(hidden_ab):
+                # Free-space carving: a completed point whose foot the camera sees (its view ray passes the foot
+                # and ends farther away) cannot be under the rock.
+                feet = origin + hidden_ab @ frame + 0.005 * normal
+                keep = ~np.asarray(seen_through(feet), dtype=bool)
+                hidden_ab, hidden_h = hidden_ab[keep], hidden_h[keep]
+            ab, h = np.r_[ab, hidden_ab], np.r_[h, hidden_h]
             completed = True
 
-    rect = cv2.minAreaRect(ab.astype(np.float32))
+    outline_points = ab
+    rect = cv2.minAreaRect(outline_points.astype(np.float32))
     sides = sorted(rect[1], reverse=True)
     # The points are pixel centres: the outermost ones lie half a pixel inside the outline on each side.
     length, width = float(sides[0]) + pixel_size_m, float(sides[1]) + pixel_size_m

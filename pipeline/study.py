@@ -135,3 +135,55 @@ def target_row(target, truth_rock) -> dict:
         "cloud_orientation_deg": float(target.orientation_deg),
         "pixel_count": int(target.pixel_count),
     }
+
+
+def truth_reconstruction(dataset):
+    """A Reconstruction of a rendered stereo scene from its true disparity (disparity_true.pfm): exact points,
+    the same images and cameras as `pipeline.reconstruct.reconstruct` would use (the pair is rectified)."""
+    from datasets import read_image, read_pfm
+    from pipeline.cloud import points_from_disparity
+    from pipeline.errors import PipelineError
+    from pipeline.reconstruction import Reconstruction
+
+    if dataset.disparity_true is None or dataset.kind != "stereo" or not dataset.rectified:
+        raise PipelineError(f"{dataset.name}: a true-disparity reconstruction needs a rectified stereo dataset "
+                            "with disparity_true")
+    disparity = read_pfm(dataset.disparity_true).astype(np.float32)
+    disparity[~np.isfinite(disparity) | (disparity <= 0)] = np.nan
+    return Reconstruction(
+        dataset=dataset, left=read_image(dataset.left), right=read_image(dataset.right),
+        intrinsics=dataset.intrinsics, baseline_m=dataset.baseline_m, doffs=dataset.doffs, disparity=disparity,
+        points_camera=points_from_disparity(disparity, dataset.intrinsics, dataset.baseline_m, dataset.doffs),
+        T_arm_from_camera=dataset.arm.T_arm_from_camera if dataset.arm is not None else None,
+        notes=["true disparity (disparity_true.pfm)"],
+    )
+
+
+def evaluate_scene(targets, labels: np.ndarray, truth, min_visible_px: int = 400) -> dict:
+    """Detection and sizing against a rendered scene's truth.
+
+    Truth rocks with at least `min_visible_px` pixels in `labels` are the ones that must be found (recall).
+    A target is a true detection when it matches any truth rock (by label overlap, `match_by_labels`), so a
+    found rock smaller than the cut is not a false positive; precision = true detections / targets.
+    Returns recall, precision, counts and the study rows of the matched rocks with >= min_visible_px pixels.
+    """
+    truth_by_id = {int(t.id): t for t in truth}
+    visible = np.bincount(labels.ravel(), minlength=max(truth_by_id, default=0) + 1)
+    required = {rid for rid in truth_by_id if visible[rid] >= min_visible_px}
+    matches = match_by_labels([t.mask for t in targets], labels)
+    found = {label for label in matches.values() if label in required}
+    rows = []
+    for index, label in sorted(matches.items()):
+        if label in required:
+            row = target_row(targets[index], truth_by_id[label])
+            row["visible_pixels"] = int(visible[label])
+            rows.append(row)
+    return {
+        "truth_rocks": len(required), "targets": len(targets), "found": len(found),
+        "true_detections": len(matches),
+        "recall": len(found) / len(required) if required else None,
+        "precision": len(matches) / len(targets) if targets else None,
+        "missed": sorted(required - found),
+        "false_targets": [int(targets[i].id) for i in range(len(targets)) if i not in matches],
+        "rows": rows,
+    }

@@ -23,7 +23,7 @@ from pipeline.geometry import distance_cm, in_rigid_workspace, orientation_deg
 from pipeline.reconstruction import Reconstruction, transform_points
 from pipeline.science import assign_science
 from pipeline.segment import Segmentation
-from pipeline.sizing import CloudSize, cloud_size
+from pipeline.sizing import CloudSize, cloud_size, seen_through_test
 
 
 @dataclass
@@ -89,6 +89,7 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
         notes.append("no rectified stereo pair: the five-point method is not available (NaN)")
     camera_arm = rec.T_arm_from_camera[:3, 3] if has_arm else None
     reach_cm = 100 * rec.dataset.arm.reach_m if (has_arm and rec.dataset.arm is not None) else None
+    seen_through = seen_through_test(rec.points_camera, rec.T_arm_from_camera, rec.intrinsics) if has_arm else None
 
     targets = TargetList()
     for rock in rocks:
@@ -103,7 +104,8 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
         depth = rec.points_camera[..., 2][rock.mask]
         depth = depth[np.isfinite(depth)]
         pixel_size = float(np.median(depth)) / rec.intrinsics.fx if len(depth) else 0.0
-        cloud = cloud_size(rock.points_arm, segmentation.ground, camera_arm_m=camera_arm, pixel_size_m=pixel_size)
+        cloud = cloud_size(rock.points_arm, segmentation.ground, camera_arm_m=camera_arm, pixel_size_m=pixel_size,
+                           seen_through=seen_through)
         if has_arm:
             centroid = cloud.centroid_arm_m
             dist, orient = distance_cm(centroid), orientation_deg(centroid)
