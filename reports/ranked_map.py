@@ -35,6 +35,7 @@ SECTORS = (
 )
 TOUCHABLE_RING = "black"
 MIN_DIAMETER_FRACTION = 0.02
+LEADING_RANKS = 10
 
 
 def sv_bin(sv: float) -> int:
@@ -121,9 +122,12 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
             ax.add_patch(Circle((x, y), radius * 1.45 + 0.004 * extent, fill=False, edgecolor=TOUCHABLE_RING,
                                 linewidth=2.2, zorder=6, gid=f"touchable-{target['id']}"))
         text = f"#{target['rank']}  {target['tindex']:.1f}%"
-        ax.text(x + radius * 1.5 + 0.01 * extent, y + radius * 0.3, text, fontsize=8, zorder=7,
-                gid=f"label-{target['id']}", fontweight="bold" if target["touchable"] else "normal",
-                bbox=dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.7))
+        leading = target["rank"] <= LEADING_RANKS  # crowded scenes: the leaders' labels stand out
+        ax.text(x + radius * 1.5 + 0.01 * extent, y + radius * 0.3, text, fontsize=8 if leading else 6,
+                zorder=8 if leading else 7, gid=f"label-{target['id']}", color="k" if leading else "0.25",
+                fontweight="bold" if target["touchable"] else "normal",
+                bbox=dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.7) if leading
+                else None)
 
     ax.set_xlim(-extent, extent)
     ax.set_ylim(-0.35 * extent, extent)
