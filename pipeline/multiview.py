@@ -198,11 +198,13 @@ def rectify_pair(a: View, b: View, alpha: float = 0.0) -> RectifiedPair:
 
 def disparity_range_from_features(pair: RectifiedPair, margin_px: float = 8.0) -> tuple[int, int] | None:
     """(min_disparity, num_disparities) of SIFT matches between the rectified images on one row."""
-    gray = [cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for image in (pair.left_image, pair.right_image)]
+    # Half resolution is plenty for a range, and four times faster.
+    gray = [cv2.pyrDown(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)) for image in (pair.left_image, pair.right_image)]
     pts1, pts2 = match_features(*gray, max_features=3000)
+    pts1, pts2 = pts1 * 2.0, pts2 * 2.0
     if len(pts1) < 12:
         return None
-    on_row = np.abs(pts1[:, 1] - pts2[:, 1]) < 1.5
+    on_row = np.abs(pts1[:, 1] - pts2[:, 1]) < 2.5
     disparities = (pts1[:, 0] - pts2[:, 0])[on_row]
     if len(disparities) < 12:
         return None

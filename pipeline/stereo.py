@@ -123,6 +123,19 @@ def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_d
     import cv2.ximgproc as ximgproc
 
     height, width = left.shape[:2]
+    if min_disparity != 0:
+        # Shift the right image by min_disparity and search 0..num: the same costs, but the padding below
+        # then only needs the width of the range, not its far end (a narrow range far from 0 is common).
+        if min_disparity > 0:
+            shifted = cv2.copyMakeBorder(right, 0, 0, min_disparity, 0, cv2.BORDER_REPLICATE)[:, :width]
+        else:
+            shifted = cv2.copyMakeBorder(right, 0, 0, 0, -min_disparity, cv2.BORDER_REPLICATE)[:, -min_disparity:]
+        result = _single_scale(left, np.ascontiguousarray(shifted), 0, num_disparities, block_size=block_size,
+                               lr_tolerance=lr_tolerance, wls_lambda=wls_lambda, wls_sigma=wls_sigma,
+                               speckle_fraction=speckle_fraction, fill=fill, max_hole_fraction=max_hole_fraction,
+                               max_fill_px=max_fill_px, uniqueness=uniqueness, min_texture=min_texture)
+        result.disparity += np.float32(min_disparity)
+        return result
     channels = 1 if left.ndim == 2 else left.shape[2]
     num_disparities = _round16(num_disparities)
     pad = max(abs(min_disparity), abs(min_disparity + num_disparities)) + block_size
