@@ -88,7 +88,11 @@ def rig_for(reach_m: float, width: int) -> Rig:
 # ----------------------------------------------------------------------------------------------- ground
 @dataclass(frozen=True)
 class Ground:
-    """z = h(x, y): a gentle tilt plus a few long sine waves (wavelengths 0.8..4 m, a few cm high)."""
+    """z = h(x, y): a gentle tilt plus five long sine waves (wavelengths 0.8..4 m, amplitudes up to 2.4 cm).
+
+    Over a rover scene the ground departs from its best plane by several cm (peak to peak): undulating,
+    yet rocks 3..25 cm high still stand out of it.
+    """
 
     slope: np.ndarray
     waves: np.ndarray
@@ -101,7 +105,7 @@ class Ground:
         wavelength = rng.uniform(0.8, 4.0, size=n)
         angle = rng.uniform(0, 2 * np.pi, size=n)
         k = 2 * np.pi / wavelength
-        amplitude = rng.uniform(0.005, 0.025, size=n) * wavelength / 2.0
+        amplitude = rng.uniform(0.003, 0.012, size=n) * wavelength / 2.0
         waves = np.stack([k * np.cos(angle), k * np.sin(angle), amplitude, rng.uniform(0, 2 * np.pi, n)], axis=1)
         return Ground(slope=slope, waves=waves)
 
