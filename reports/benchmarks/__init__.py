@@ -7,4 +7,5 @@ Speed goals are compared side by side in one run (ratios), because shared machin
 # topic -> module under reports.benchmarks. Add a line when a benchmark lands.
 TOPICS: dict[str, str] = {
     "end_to_end": "end_to_end",
+    "stereo": "stereo",
 }
