@@ -7,3 +7,7 @@ class FuzzyInputError(ValueError):
 
     The message names the target (its id or index) and the field.
     """
+
+
+class FuzzyInputWarning(UserWarning):
+    """An input the system scored after adjusting it (clipped to its universe), or a target no rule fired for."""
