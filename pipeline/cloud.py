@@ -10,11 +10,16 @@ import numpy as np
 from datasets.model import Intrinsics
 
 
-def depth_from_disparity(disparity: np.ndarray, fx: float, baseline_m: float, doffs: float = 0.0) -> np.ndarray:
-    """float32 depth in metres; NaN where the disparity is NaN or d + doffs <= 0 (at or beyond infinity)."""
+# Below one pixel of total disparity the depth is uncertain by more than itself (sky, the far horizon).
+MIN_TOTAL_DISPARITY_PX = 1.0
+
+
+def depth_from_disparity(disparity: np.ndarray, fx: float, baseline_m: float, doffs: float = 0.0,
+                         min_total_disparity: float = MIN_TOTAL_DISPARITY_PX) -> np.ndarray:
+    """float32 depth in metres; NaN where the disparity is NaN or d + doffs < min_total_disparity px."""
     total = np.asarray(disparity, dtype=np.float32) + np.float32(doffs)
     with np.errstate(divide="ignore", invalid="ignore"):
-        depth = np.where(total > 0, np.float32(fx * baseline_m) / total, np.nan)
+        depth = np.where(total >= max(min_total_disparity, 1e-6), np.float32(fx * baseline_m) / total, np.nan)
     return depth.astype(np.float32)
 
 

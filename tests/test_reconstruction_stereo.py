@@ -103,7 +103,7 @@ def test_points_follow_depth_formula():
     assert points[1, 1, 2] == pytest.approx(100 * 0.5 / 25)
     assert points[1, 1, 0] == pytest.approx((1 - 0.5) * points[1, 1, 2] / 100)
     assert np.isnan(points[0, 1]).all()
-    assert np.isnan(depth_from_disparity(np.array([-6.0]), 100, 0.5, 5.0)).all()
+    assert np.isnan(depth_from_disparity(np.array([-6.0, -4.5]), 100, 0.5, 5.0)).all()  # d + doffs < 1 px
 
 
 def test_disparity_range_override_and_geometry():
