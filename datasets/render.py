@@ -288,9 +288,10 @@ class SolidTexture:
         from scipy.ndimage import map_coordinates
 
         total = np.zeros(len(points), dtype=np.float32)
+        columns = np.ascontiguousarray(points.T)
         for cell, weight, grid, rotation in zip(self.cells, self.weights, self.grids, self.rotations):
-            coordinates = ((points @ rotation.T) / cell).T
-            total += weight * map_coordinates(grid, coordinates, order=1, mode="grid-wrap")
+            coordinates = (rotation / cell) @ columns  # (3, N), contiguous as map_coordinates wants it
+            total += weight * map_coordinates(grid, coordinates, order=1, mode="grid-wrap", output=np.float32)
         return total
 
 
