@@ -342,3 +342,22 @@ def test_middlebury_downloader_parses_calib_and_says_when_offline(tmp_path, monk
     assert download_middlebury.main(["--out", str(tmp_path), "--scenes", "Piano"]) == 1
     assert "needs internet" in capsys.readouterr().err
     assert not list(tmp_path.rglob("*.part"))
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=3, max_size=3), st.lists(st.floats(-5, 5), min_size=3, max_size=3),
+       st.floats(1.01, 3.0))
+def test_rigid_check_accepts_rotations_and_refuses_scaling(rotation_vector, translation, scale):
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec(rotation_vector).as_matrix()
+    T[:3, 3] = translation
+    assert datasets.rigid_transform_problem(T) is None
+    scaled = T.copy()
+    scaled[:3, :3] *= scale
+    assert "orthonormal" in datasets.rigid_transform_problem(scaled)
