@@ -199,11 +199,11 @@ def rectify_from_features(left: np.ndarray, right: np.ndarray, intrinsics: Intri
                      row_error_px=error)
 
 
-def row_errors(rectified: Rectified) -> np.ndarray:
-    """|row difference| in px of SIFT features matched afresh between the rectified images (a check)."""
-    gray1 = rectified.left if rectified.left.ndim == 2 else cv2.cvtColor(rectified.left, cv2.COLOR_RGB2GRAY)
-    gray2 = rectified.right if rectified.right.ndim == 2 else cv2.cvtColor(rectified.right, cv2.COLOR_RGB2GRAY)
-    pts1, pts2 = match_features(gray1, gray2)
+def row_errors(left: np.ndarray, right: np.ndarray, max_features: int = 3000) -> np.ndarray:
+    """|row difference| in px of SIFT features matched afresh between two rectified images (a check)."""
+    gray1 = left if left.ndim == 2 else cv2.cvtColor(left, cv2.COLOR_RGB2GRAY)
+    gray2 = right if right.ndim == 2 else cv2.cvtColor(right, cv2.COLOR_RGB2GRAY)
+    pts1, pts2 = match_features(gray1, gray2, max_features=max_features)
     if len(pts1) < 8:
         return np.empty(0)
     _F, mask = cv2.findFundamentalMat(pts1, pts2, cv2.USAC_MAGSAC, 1.0, 0.999)

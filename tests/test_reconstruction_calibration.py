@@ -77,13 +77,17 @@ def navcam():
 
 
 def test_navcam_rectified_rows_agree_within_a_pixel(navcam):
-    ds, _ = navcam
-    left, right = datasets.read_image(ds.left), datasets.read_image(ds.right)
-    rect = rectify_from_features(left, right, ds.intrinsics, ds.baseline_m)
-    errors = row_errors(rect)
+    _, rec = navcam
+    errors = row_errors(rec.left, rec.right)  # features matched afresh in the rectified pair
     assert len(errors) > 200
     assert np.percentile(errors, 95) < 1.0, f"95th percentile row error {np.percentile(errors, 95):.2f} px"
-    assert rect.approximate
+    assert np.median(errors) < 0.5
+
+
+def test_raw_pair_without_matches_is_an_error():
+    blank = np.full((200, 200, 3), 90, np.uint8)
+    with pytest.raises(PipelineError, match="feature matches"):
+        rectify_from_features(blank, blank.copy(), datasets.Intrinsics(200, 200, 99.5, 99.5), 0.3)
 
 
 def test_navcam_cloud_is_plausible(navcam):
