@@ -5,7 +5,7 @@ dense disparity or point map (tests/test_rocks_five_point.py proves it with a gu
 
 Points (pixel centres of the left image, u right, v down):
 - P1 uppermost, P2 bottommost, P3 leftmost, P4 rightmost pixel of the mask. Where the extreme row (column)
-  holds a run of several mask pixels, the middle of that run is taken.
+  holds several mask pixels, the middle one of them is taken (always a pixel of the mask).
 - ABCD is the rectangle through them, sides parallel to the image axes: A = (u3, v1) top-left, B = (u4, v1)
   top-right, C = (u4, v2) bottom-right, D = (u3, v2) bottom-left; so each side passes through one extreme point.
 - E, F, G, H are the midpoints of AB, BC, CD and AD; C0 = EG x HF, the intersection of the two mid-lines
@@ -17,8 +17,10 @@ disparity search range, with sub-pixel refinement by a parabola through the peak
 whose peak is below `min_score`, at the edge of the range, or on a textureless patch is NaN.
 
 P1..P4 lie on the silhouette, so a window centred there straddles the background, whose disparity differs. Each
-of them is therefore matched at an *inset* pixel, moved from P_i towards C0 by window//2 + 1 pixels (at most 40 %
-of the way, and stepped back towards C0 until it lies inside the mask); the disparity found there is assigned to
+of them is therefore matched at an *inset* pixel, moved from P_i towards C0 by max(window//2 + 1 pixels,
+`inset_fraction` (15 %) of the way) -- at most 40 % of the way, and stepped back towards P_i until it lies
+inside the mask. The fraction matters on the left and right flanks: the right camera sees the left flank
+foreshortened or not at all, so a point near the silhouette has no true match there); the disparity found there is assigned to
 P_i itself, which is then triangulated. C0 is matched where it is.
 
 Triangulation (rectified pinhole): z = fx B / (d + doffs), x = (u - cx) z / fx, y = (v - cy) z / fy.
@@ -66,7 +68,13 @@ class FivePointSize:
 
 
 def _middle_of_run(indices: np.ndarray) -> float:
-    return float(indices[len(indices) // 2]) if len(indices) % 2 else float(indices[len(indices) // 2 - 1:len(indices) // 2 + 1].mean())
+    """The middle one of the extreme row's (column's) mask pixels: always a pixel of the mask."""
+    return float(indices[len(indices) // 2])
+
+
+def _cross(a, b) -> tuple[float, float, float]:
+    """Cross product of two 3-vectors (homogeneous points -> the line through them, lines -> their meet)."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 def select_five_points(mask: np.ndarray) -> FivePoints:
@@ -84,16 +92,16 @@ def select_five_points(mask: np.ndarray) -> FivePoints:
     p4 = (float(u4), v1 + _middle_of_run(np.flatnonzero(mask[v1:v2 + 1, u4])))
     A, B, C, D = (np.array(p, dtype=np.float64) for p in ((u3, v1), (u4, v1), (u4, v2), (u3, v2)))
     E, F, G, H = (A + B) / 2, (B + C) / 2, (C + D) / 2, (A + D) / 2
-    line_eg = np.cross([*E, 1.0], [*G, 1.0])
-    line_hf = np.cross([*H, 1.0], [*F, 1.0])
-    x = np.cross(line_eg, line_hf)
-    c0 = x[:2] / x[2]
+    line_eg = _cross((E[0], E[1], 1.0), (G[0], G[1], 1.0))
+    line_hf = _cross((H[0], H[1], 1.0), (F[0], F[1], 1.0))
+    x = _cross(line_eg, line_hf)
+    c0 = (x[0] / x[2], x[1] / x[2])
     return FivePoints(pixels=np.array([p1, p2, p3, p4, c0]), rectangle=np.stack([A, B, C, D]),
                       midpoints=np.stack([E, F, G, H]))
 
 
 def match_along_epipolar(left_gray, right_gray, pixels, min_d: float, max_d: float, *, window: int = 9,
-                         min_score: float = 0.6) -> np.ndarray:
+                         min_score: float = 0.8, check_left_right: bool = True) -> np.ndarray:
     """Disparity of each left pixel (N, 2) by ZNCC along its row of the rectified right image, sub-pixel.
 
     Disparity d means the match sits at u - d in the right image. NaN where there is no reliable match.
@@ -124,6 +132,18 @@ def match_along_epipolar(left_gray, right_gray, pixels, min_d: float, max_d: flo
         j = int(np.argmax(scores))
         if scores[j] < min_score or j == 0 or j == len(scores) - 1:
             continue
+        if check_left_right:
+            # The right patch found must match back to the same left pixel (within 1 px): rejects matches into
+            # a region the right camera cannot see (a flank it views edge-on, an occluded strip).
+            x = u - (d_hi - j)
+            back_lo = x + int(np.ceil(min_d)) - r
+            back_hi = min(w - 1, x + int(np.floor(max_d)) + r)
+            if x - r < 0 or x + r >= right.shape[1] or back_hi - back_lo < 2 * r + 2 or back_lo < 0:
+                continue
+            back = cv2.matchTemplate(left[v - r:v + r + 1, back_lo:back_hi + 1], right[v - r:v + r + 1, x - r:x + r + 1],
+                                     cv2.TM_CCOEFF_NORMED)[0]
+            if abs(back_lo + r + int(np.argmax(back)) - u) > 1:
+                continue
         s_minus, s_0, s_plus = scores[j - 1], scores[j], scores[j + 1]
         curvature = s_minus - 2 * s_0 + s_plus
         delta = 0.5 * (s_minus - s_plus) / curvature if curvature < 0 else 0.0
@@ -143,7 +163,7 @@ def search_range(rec) -> tuple[float, float]:
     return float(low), float(low + count)
 
 
-def _inset(points: FivePoints, mask: np.ndarray, distance: float) -> np.ndarray:
+def _inset(points: FivePoints, mask: np.ndarray, distance: float, fractions=(0.0, 0.0, 0.0, 0.0)) -> np.ndarray:
     centre = points.pixels[4]
     matched = points.pixels.copy()
     h, w = mask.shape
@@ -153,7 +173,7 @@ def _inset(points: FivePoints, mask: np.ndarray, distance: float) -> np.ndarray:
         length = np.linalg.norm(towards)
         if length < 1e-9:
             continue
-        step = min(distance, 0.4 * length) / length
+        step = min(max(distance, fractions[i] * length), 0.4 * length) / length
         for fraction in (step, 0.8 * step, 0.6 * step, 0.4 * step, 0.2 * step, 0.0):  # back towards P_i if outside
             q = p + fraction * towards
             u, v = int(round(q[0])), int(round(q[1]))
@@ -163,30 +183,60 @@ def _inset(points: FivePoints, mask: np.ndarray, distance: float) -> np.ndarray:
     return matched
 
 
-def _gray_band(image: np.ndarray, v: int, r: int) -> np.ndarray:
-    band = image[max(0, v - r):v + r + 1]
-    if band.ndim == 3:
-        band = band[..., 0] * 0.299 + band[..., 1] * 0.587 + band[..., 2] * 0.114
-    return band.astype(np.float32)
+def _gray_patch(image: np.ndarray, v: int, r: int, u0: int, u1: int, blur_sigma: float) -> np.ndarray:
+    """Rows v-r..v+r, columns u0..u1-1 as float32 gray, smoothed by a Gaussian of `blur_sigma` px (read with a
+    margin so the smoothing sees real neighbours); only what the match needs is converted."""
+    import cv2
+
+    m = int(np.ceil(2 * blur_sigma)) if blur_sigma > 0 else 0
+    height, width = image.shape[:2]
+    top, bottom = max(0, v - r - m), min(height, v + r + 1 + m)
+    left, right = max(0, u0 - m), min(width, max(0, u1) + m)
+    patch = image[top:bottom, left:right]
+    if patch.ndim == 3:
+        patch = patch[..., 0] * np.float32(0.299) + patch[..., 1] * np.float32(0.587) + patch[..., 2] * np.float32(0.114)
+    patch = patch.astype(np.float32, copy=False)
+    if m:
+        patch = cv2.GaussianBlur(patch, (2 * m + 1, 2 * m + 1), blur_sigma, borderType=cv2.BORDER_REFLECT)
+    rows = slice(max(0, v - r) - top, max(0, v - r) - top + min(height, v + r + 1) - max(0, v - r))
+    cols = slice(max(0, u0) - left, max(0, u0) - left + min(width, max(0, u1)) - max(0, u0))
+    return patch[rows, cols]
 
 
-def five_point_size(mask: np.ndarray, rec, *, window: int = 9, min_score: float = 0.6,
-                    disparity_search: tuple[float, float] | None = None) -> FivePointSize:
-    """The five-point size (cm^2) and centroid (left-camera frame) of one rock; see the module docstring."""
+def five_point_size(mask: np.ndarray, rec, *, window: int = 9, min_score: float = 0.8,
+                    inset_fraction=(0.2, 0.2, 0.4, 0.2), blur_sigma: float = 1.0,
+                    disparity_search: tuple[float, float] | None = None,
+                    bbox: tuple[int, int, int, int] | None = None) -> FivePointSize:
+    """The five-point size (cm^2) and centroid (left-camera frame) of one rock; see the module docstring.
+
+    bbox: optional (row0, row1, col0, col1) known to hold the whole mask, so the mask is scanned only there
+    (a speed-up for full-image masks; the result is the same).
+    """
     if rec.right is None or not rec.baseline_m:
         raise ValueError("the five-point method needs a rectified stereo pair (right image and baseline)")
-    points = select_five_points(mask)
-    matched = _inset(points, np.asarray(mask, dtype=bool), window // 2 + 1)
+    mask = np.asarray(mask, dtype=bool)
+    y0, x0 = (bbox[0], bbox[2]) if bbox is not None else (0, 0)
+    local = mask[bbox[0]:bbox[1], bbox[2]:bbox[3]] if bbox is not None else mask
+    points = select_five_points(local)
+    fractions = np.broadcast_to(np.asarray(inset_fraction, dtype=np.float64), (4,))
+    matched = _inset(points, local, window // 2 + 1, fractions) + [x0, y0]
+    if bbox is not None:
+        offset = np.array([x0, y0], dtype=np.float64)
+        points = FivePoints(pixels=points.pixels + offset, rectangle=points.rectangle + offset,
+                            midpoints=points.midpoints + offset)
     left_image, right_image = rec.left, rec.right
     lo, hi = disparity_search if disparity_search is not None else search_range(rec)
     r = window // 2
     disparities = np.full(5, np.nan)
     for i, (u, v) in enumerate(matched):
-        v_int = int(round(v))
+        u_int, v_int = int(round(u)), int(round(v))
         top = max(0, v_int - r)
-        disparities[i] = match_along_epipolar(
-            _gray_band(left_image, v_int, r), _gray_band(right_image, v_int, r), [[u, v_int - top]], lo, hi,
-            window=window, min_score=min_score)[0]
+        # The left patch and the right strip it can match along the epipolar line (the same rows).
+        start = max(0, u_int - int(np.floor(hi)) - r)
+        left_patch = _gray_patch(left_image, v_int, r, start, u_int + int(np.ceil(hi)) + r + 1, blur_sigma)
+        right_strip = _gray_patch(right_image, v_int, r, start, u_int + r + 1, blur_sigma)
+        disparities[i] = match_along_epipolar(left_patch, right_strip, [[u_int - start, v_int - top]], lo, hi,
+                                              window=window, min_score=min_score)[0]
     K = rec.intrinsics
     u, v = points.pixels.T
     with np.errstate(divide="ignore", invalid="ignore"):

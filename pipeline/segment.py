@@ -133,6 +133,8 @@ class RockSegment:
     pixel_count: int = 0
     height_m: float = 0.0
     """Highest point above the local ground."""
+    bbox: tuple[int, int, int, int] | None = None
+    """(row0, row1, col0, col1): the mask lies in mask[row0:row1, col0:col1]."""
 
 
 @dataclass
@@ -405,7 +407,7 @@ def segment_rocks(
         rocks.append(RockSegment(
             id=0, mask=mask, points_arm=rock_points, colors=rec.left[inside].astype(np.float64) / 255.0,
             touches_border=touches, pixel_count=int(mask.sum()),
-            height_m=rock_height,
+            height_m=rock_height, bbox=(box[0].start, box[0].stop, box[1].start, box[1].stop),
         ))
         first_pixel.append(int(np.argmax(mask.ravel())))
     if dropped_small:

@@ -96,7 +96,7 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
         target_notes: list[str] = []
         five = None
         if stereo:
-            five = five_point_size(rock.mask, rec, disparity_search=search)
+            five = five_point_size(rock.mask, rec, disparity_search=search, bbox=rock.bbox)
             if not np.isfinite(five.disparities).all():
                 failed = [name for name, d in zip(("P1", "P2", "P3", "P4", "C0"), five.disparities)
                           if not np.isfinite(d)]
