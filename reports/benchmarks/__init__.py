@@ -8,4 +8,5 @@ Speed goals are compared side by side in one run (ratios), because shared machin
 TOPICS: dict[str, str] = {
     "end_to_end": "end_to_end",
     "stereo": "stereo",
+    "render": "render",
 }
