@@ -73,7 +73,7 @@ def rig_for(reach_m: float, width: int) -> Rig:
 
     fx is 1000 px at 1024 px width (a 54 deg horizontal field of view) and scales with the width.
     The 2.3 m rig uses a Navcam-like 0.42 m baseline, the 1.0 m rig 0.30 m; near rocks reach about
-    250-300 px of disparity in both, as on real rovers.
+    220 px (2.3 m rig) and 280 px (1.0 m rig) of disparity, the scale of real rover stereo.
     """
     fx = 1000.0 * width / 1024.0
     if reach_m >= 1.6:
