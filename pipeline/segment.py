@@ -8,7 +8,9 @@ The recipe (every choice is a keyword of `segment_rocks`):
    farther than `max_range_m` from the arm origin (default: 2 x the arm's reach, horizontally) are dropped,
    and so are points whose expected depth noise is too coarse to tell a rock from the ground
    (3 sigma_z > `max_height_threshold_m`, with sigma_z = z^2 sigma_d / (f B), sigma_d = `disparity_noise_px`).
-3. **Ground.** A RANSAC plane (Open3D `segment_plane`, fixed seed) on the remaining points, oriented up, then a
+3. **Ground.** A RANSAC plane (Open3D `segment_plane`, fixed seed) on the remaining points, oriented up. With
+   an arm frame, a dominant plane tilted more than 30 deg from +Z is not the ground (a rock or a wall filling
+   the view): nothing is segmented and a note says so. Then a
    local refinement for undulating terrain: a polynomial height surface of degree `ground_degree` over the
    plane plus a grid of local mean heights (`ground_cell_m` cells, bilinear; cells without ground take their
    nearest neighbour's), fitted by iterative trimming, loose (5 cm) to tight: in the end only points at most
@@ -62,6 +64,8 @@ class GroundModel:
     """Residual height of the local ground over the polynomial on a grid of `grid_cell_m` cells (bilinear)."""
     grid_origin: np.ndarray = field(default_factory=lambda: np.zeros(2))
     grid_cell_m: float = 0.25
+    tilted: bool = False
+    """True when the RANSAC plane was too far from 'up' to be the ground."""
 
     @classmethod
     def plane(cls, normal, offset: float) -> "GroundModel":
@@ -149,7 +153,7 @@ class Segmentation:
 
 
 def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, degree: int, trim_m: float,
-                grid_cell_m: float, seed: int, notes: list[str]) -> GroundModel:
+                grid_cell_m: float, seed: int, notes: list[str], max_tilt_deg: float = 30.0) -> GroundModel:
     import open3d as o3d
 
     rng = np.random.default_rng(seed)
@@ -164,10 +168,12 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
     if normal @ up < 0:
         normal, d = -normal, -d
     tilt = np.degrees(np.arccos(np.clip(normal @ up, -1, 1)))
-    if tilt > 30:
-        notes.append(f"the dominant plane is tilted {tilt:.0f} deg from 'up': it may not be the ground "
-                     "(a rock filling the view?)")
     model = GroundModel.plane(normal, d)
+    if tilt > max_tilt_deg:
+        notes.append(f"the dominant plane is tilted {tilt:.0f} deg from 'up': it is not the ground "
+                     "(a rock filling the view?)")
+        model.tilted = True
+        return model
     if degree <= 0 or len(inliers) < 50:
         return model
     ab = model.in_plane(sample)
@@ -344,6 +350,9 @@ def segment_rocks(
 
     ground = _fit_ground(points[used], up, ransac_threshold_m, ground_degree, 0.5 * height_threshold_m,
                          ground_cell_m, seed, notes)
+    if ground.tilted and not camera_frame:
+        notes.append("no ground in view: no rocks segmented")
+        return Segmentation(ground=ground, rocks=[], notes=notes, frame="arm")
     heights = np.full((h, w), np.nan)
     heights[used] = ground.height(points[used])
     threshold = np.maximum(height_threshold_m, 3 * sigma_z)

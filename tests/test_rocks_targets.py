@@ -1,0 +1,74 @@
+"""measure_targets: every rock -> the fuzzy inputs by both sizing methods; the awkward scenes never raise."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.segment import segment_rocks
+from pipeline.targets import measure_targets
+from test_rocks_synthetic import Ellipsoid, Scene, build, three_rocks
+
+
+def measure(scene, default_sv=0.0):
+    rec, truth, labels = build(scene)
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    return rec, truth, labels, measure_targets(rec, seg, default_sv=default_sv)
+
+
+@pytest.fixture(scope="module")
+def measured():
+    # science pixels: one on rock 2's centre (found below), one on the ground
+    rec, truth, labels = build(three_rocks())
+    v, u = np.argwhere(labels == 2).mean(axis=0).astype(int)
+    scene = three_rocks(science=(((int(u), int(v)), 120.0), ((5, 230), 80.0)))
+    return measure(scene, default_sv=10.0)
+
+
+def test_each_rock_gets_both_sizes_its_geometry_and_sv(measured):
+    rec, truth, labels, targets = measured
+    assert [t.id for t in targets] == [1, 2, 3]
+    for target in targets:
+        k = np.bincount(labels[target.mask]).argmax()
+        t = truth[k - 1]
+        c = t["centroid_arm_m"]
+        assert target.distance_cm == pytest.approx(100 * np.linalg.norm(c), abs=1.5)
+        assert target.orientation_deg == pytest.approx(np.degrees(np.arctan2(c[0], c[1])), abs=1.0)
+        assert target.size_cloud_cm2 == pytest.approx(1e4 * t["footprint_area_m2"], rel=0.1)
+        assert np.isfinite(target.size_five_point_cm2) and target.size_five_point_cm2 > 0
+        assert target.height_cm == pytest.approx(100 * t["height_m"], abs=0.5)
+        assert target.length_cm >= target.width_cm > 0
+        assert target.sv == (120.0 if k == 2 else 10.0)
+        assert isinstance(target.in_rigid_workspace, bool) and not target.touches_border
+        u, v = target.pixel
+        assert target.mask[int(round(v)), int(round(u))]  # C0 of a convex rock lies on it
+        assert target.five_points.pixels.shape == (5, 2)
+
+
+def test_a_science_pixel_on_the_ground_gives_a_note(measured):
+    *_, targets = measured
+    assert any("(5, 230)" in note and "no rock" in note for note in targets.notes)
+
+
+def test_no_rocks_gives_an_empty_list_and_a_note():
+    *_, targets = measure(Scene(rocks=[], science=(((100, 200), 50.0),)))
+    assert list(targets) == []
+    assert any("no rocks" in note for note in targets.notes)
+    assert any("no rock" in note and "(100, 200)" in note for note in targets.notes)
+
+
+def test_every_rock_out_of_reach_is_noted():
+    *_, targets = measure(three_rocks(reach_m=0.7))
+    assert len(targets) == 3 and all(t.beyond_reach for t in targets)
+    assert all(any("beyond reach" in n for n in t.notes) for t in targets)
+    assert any("every rock is beyond" in note for note in targets.notes)
+
+
+def test_one_rock_filling_the_view_gives_valid_output_and_a_note():
+    scene = Scene(rocks=[Ellipsoid((0.0, 1.15), (1.6, 0.9, 0.7), sink=0.2)])
+    rec, _, labels = build(scene)
+    assert (labels == 1).mean() > 0.6
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    targets = measure_targets(rec, seg)
+    assert list(targets) == []
+    assert any("filling the view" in note for note in targets.notes)
+    assert any("no ground in view" in note for note in targets.notes)
