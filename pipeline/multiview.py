@@ -163,24 +163,44 @@ def _turned(view: View) -> tuple[View, np.ndarray]:
     return View(view.name, image, K_turned, _QUARTER_TURN @ view.R, _QUARTER_TURN @ view.t), H
 
 
-def rectify_pair(a: View, b: View, alpha: float = 0.0) -> RectifiedPair:
-    """Rectify two posed views, the left one first. Views one above the other (a turntable ring filmed
-    with the camera on its side) are turned a quarter so that their baseline runs along the rows.
-    alpha: cv2.stereoRectify's, 0 = only valid pixels (zoomed in), 1 = every source pixel kept."""
+def _turned_times(view: View, quarter_turns: int) -> tuple[View, np.ndarray, np.ndarray]:
+    """The view turned `quarter_turns` x 90 degrees clockwise; its pixel homography and camera rotation."""
+    H, turn = np.eye(3), np.eye(3)
+    for _ in range(quarter_turns % 4):
+        view, step = _turned(view)
+        H, turn = step @ H, _QUARTER_TURN @ turn
+    return view, H, turn
+
+
+def _relative(a: View, b: View) -> tuple[np.ndarray, np.ndarray]:
     R_rel = b.R @ a.R.T
-    T_rel = b.t - R_rel @ a.t
-    turn = np.eye(3)
-    H_turn = np.eye(3)
+    return R_rel, b.t - R_rel @ a.t
+
+
+def rectify_pair(a: View, b: View, alpha: float = 0.0, first_is_left: bool = False) -> RectifiedPair:
+    """Rectify two posed views. Views one above the other (a turntable ring filmed with the camera on its
+    side) are turned a quarter so that their baseline runs along the rows.
+    alpha: cv2.stereoRectify's, 0 = only valid pixels (zoomed in), 1 = every source pixel kept.
+    first_is_left: keep `a` as the left view, turning both images (by 90, 180 or 270 degrees) until `b`
+    lies to its right; otherwise the views are swapped when `b` is the left one."""
     original = {a.name: a, b.name: b}
-    if abs(T_rel[0]) < abs(T_rel[1]):
-        (a, H_turn), (b, _) = _turned(a), _turned(b)
-        turn = _QUARTER_TURN
-        R_rel = b.R @ a.R.T
-        T_rel = b.t - R_rel @ a.t
-    if T_rel[0] > 0:  # b's centre is to the left of a's: swap so that the left view comes first
-        a, b = b, a
-        R_rel = b.R @ a.R.T
-        T_rel = b.t - R_rel @ a.t
+    if first_is_left:
+        for quarter_turns in range(4):
+            turned_a, H_turn, turn = _turned_times(a, quarter_turns)
+            turned_b, _, _ = _turned_times(b, quarter_turns)
+            R_rel, T_rel = _relative(turned_a, turned_b)
+            if T_rel[0] < 0 and abs(T_rel[0]) >= abs(T_rel[1]):
+                break
+        a, b = turned_a, turned_b
+    else:
+        R_rel, T_rel = _relative(a, b)
+        quarter_turns = 1 if abs(T_rel[0]) < abs(T_rel[1]) else 0
+        a, H_turn, turn = _turned_times(a, quarter_turns)
+        b, _, _ = _turned_times(b, quarter_turns)
+        R_rel, T_rel = _relative(a, b)
+        if T_rel[0] > 0:  # b's centre is to the left of a's: swap so that the left view comes first
+            a, b = b, a
+            R_rel, T_rel = _relative(a, b)
     height, width = a.image.shape[:2]
     zero = np.zeros(5)
     R1, R2, P1, P2, _Q, _r1, _r2 = cv2.stereoRectify(a.K, zero, b.K, zero, (width, height), R_rel,
@@ -294,7 +314,11 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
         is_reference = {i, j} == {ref_index, partner}
         # The reference pair keeps every pixel of the reference view (its pixels are what science targets,
         # truth and results name); the others keep only valid pixels.
-        pair = rectify_pair(views[i], views[j], alpha=1.0 if is_reference else 0.0)
+        if is_reference:  # the reference view must be the left one: its pixels are the dataset's
+            first, second = (i, j) if i == ref_index else (j, i)
+            pair = rectify_pair(views[first], views[second], alpha=1.0, first_is_left=True)
+        else:
+            pair = rectify_pair(views[i], views[j])
         span = disparity_range_from_features(pair)
         if span is None:
             notes.append(f"pair {views[i].name}-{views[j].name} skipped: too few matches for a disparity range")
@@ -309,8 +333,6 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
         raise PipelineError(f"{dataset.root}: the reference pair {reference}-{views[partner].name} could not be "
                             "rectified and matched")
     pair, result, span = reference_result
-    if pair.left.name != reference:
-        notes.append(f"the reference {reference} is the right view of its pair; `left` is {pair.left.name}")
     # The fused cloud in the frame of the rectified reference view (p_rect = R1 (R p_world + t)).
     fused = np.concatenate(all_points)
     colors = np.concatenate(all_colors)

@@ -76,8 +76,15 @@ def test_temple_reference_view_disparity_and_pixel_mapping(temple):
     assert rec.disparity.shape == rec.left.shape[:2]
     assert np.isfinite(rec.disparity).mean() > 0.1  # the temple; the black backdrop has no estimate
     assert rec.left_from_dataset_H is not None and not rec.approximate
-    centre = rec.to_left_pixels(np.array([[320.0, 240.0]]))
-    assert 0 <= centre[0, 0] < rec.left.shape[1] and 0 <= centre[0, 1] < rec.left.shape[0]
+    # `left` is the reference view (rectified): its pixels, mapped, show what the reference image shows.
+    reference = datasets.read_image(ds.reference_image, grayscale=True).astype(np.float64)
+    rectified = cv2.cvtColor(rec.left, cv2.COLOR_RGB2GRAY).astype(np.float64)
+    v, u = np.mgrid[40:440:8, 40:600:8]
+    uv = rec.to_left_pixels(np.c_[u.ravel(), v.ravel()])
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < rectified.shape[1] - 1) & (uv[:, 1] >= 0) & (uv[:, 1] < rectified.shape[0] - 1)
+    assert inside.mean() > 0.99
+    sampled = rectified[np.rint(uv[inside, 1]).astype(int), np.rint(uv[inside, 0]).astype(int)]
+    assert np.corrcoef(sampled, reference[v.ravel()[inside], u.ravel()[inside]])[0, 1] > 0.9
 
 
 def _colmap_dataset(tmp_path, images, **fields):
