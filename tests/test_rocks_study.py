@@ -1,0 +1,71 @@
+"""The sizing comparison study and the matching of measured rocks to truth rocks."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.study import match_by_centroid, match_by_labels, sizing_study, wrap_deg
+
+
+def row(truth_area, truth_distance, five_area, cloud_area, cloud_distance=None, five_orientation=0.0):
+    return {
+        "truth_area_cm2": truth_area, "truth_distance_cm": truth_distance, "truth_orientation_deg": 10.0,
+        "five_point_area_cm2": five_area, "five_point_distance_cm": truth_distance + 5.0,
+        "five_point_orientation_deg": five_orientation,
+        "cloud_area_cm2": cloud_area, "cloud_distance_cm": cloud_distance if cloud_distance is not None
+        else truth_distance + 1.0, "cloud_orientation_deg": 10.5,
+    }
+
+
+def test_study_gives_each_methods_errors_by_size_and_range():
+    rows = [row(100, 80, 150, 110), row(300, 120, 240, 290), row(700, 200, 700, 630), row(800, 90, 400, 800)]
+    study = sizing_study(rows)
+    cloud, five = study["methods"]["cloud"], study["methods"]["five_point"]
+    assert cloud["all"]["n"] == 4
+    # cloud relative errors: +0.10, -0.0333, -0.10, 0.0 -> |.| median = (0.0333 + 0.10) / 2
+    assert cloud["all"]["area_abs_rel_error_median"] == pytest.approx((0.1 + 1 / 30) / 2)
+    assert five["all"]["area_abs_rel_error_median"] == pytest.approx((0.2 + 0.5) / 2)
+    assert cloud["all"]["distance_error_cm_median"] == pytest.approx(1.0)
+    assert five["all"]["distance_error_cm_median"] == pytest.approx(5.0)
+    assert cloud["all"]["orientation_error_deg_median"] == pytest.approx(0.5)
+    assert cloud["by_size"]["small"]["n"] == 1 and cloud["by_size"]["big"]["n"] == 2
+    assert cloud["by_size"]["small"]["area_rel_error_median_signed"] == pytest.approx(0.10)
+    assert cloud["by_range"]["near"]["n"] == 2 and cloud["by_range"]["far"]["n"] == 1
+    assert five["by_size"]["medium"]["area_rel_error_median_signed"] == pytest.approx(-0.2)
+
+
+def test_study_skips_missing_values_and_handles_no_rows():
+    rows = [row(100, 80, float("nan"), 110), row(200, 80, 180, 220)]
+    study = sizing_study(rows)
+    assert study["methods"]["five_point"]["all"]["area_abs_rel_error_median"] == pytest.approx(0.1)
+    empty = sizing_study([])
+    assert empty["n_rocks"] == 0 and empty["methods"]["cloud"]["all"]["area_abs_rel_error_median"] is None
+
+
+def test_orientation_errors_wrap_around():
+    np.testing.assert_allclose(wrap_deg([190.0, -190.0, 30.0]), [-170.0, 170.0, 30.0])
+    rows = [row(100, 80, 100, 100, five_orientation=-179.0)]
+    rows[0]["truth_orientation_deg"] = 179.0
+    assert sizing_study(rows)["methods"]["five_point"]["all"]["orientation_error_deg_median"] == pytest.approx(2.0)
+
+
+def test_match_by_labels_is_one_to_one_by_overlap():
+    labels = np.zeros((10, 10), dtype=np.uint16)
+    labels[0:5, 0:5] = 1
+    labels[5:10, 5:10] = 2
+    a = np.zeros_like(labels, dtype=bool)
+    a[0:5, 0:6] = True  # mostly rock 1
+    b = np.zeros_like(a)
+    b[1:4, 1:4] = True  # also rock 1, smaller overlap: loses
+    c = np.zeros_like(a)
+    c[5:10, 0:4] = True  # ground only
+    d = np.zeros_like(a)
+    d[6:9, 6:9] = True
+    assert match_by_labels([a, b, c, d], labels) == {0: 1, 3: 2}
+
+
+def test_match_by_centroid_is_one_to_one_within_a_radius():
+    truth = np.array([[0, 1, 0], [0.5, 1, 0], [3, 3, 0]], dtype=float)
+    measured = np.array([[0.02, 1, 0], [0.48, 1.01, 0], [1, 1, 0]], dtype=float)
+    assert match_by_centroid(measured, truth, max_distance_m=0.1) == {0: 0, 1: 1}
+    assert match_by_centroid(np.zeros((0, 3)), truth) == {}
