@@ -540,7 +540,7 @@ def _interior_pixel(mask: np.ndarray) -> tuple[int, int]:
 
 # ------------------------------------------------------------------------------------------------ output
 def _matrix_toml(T: np.ndarray) -> str:
-    return "[" + ", ".join(f"{float(v):.9g}" for v in np.asarray(T).ravel()) + "]"
+    return "[" + ", ".join(f"{float(v) + 0.0:.9g}" for v in np.asarray(T).ravel()) + "]"  # + 0.0: no "-0"
 
 
 def render_scene(spec: SceneSpec, out_dir: str | Path, *, overwrite: bool = True) -> Path:
