@@ -33,6 +33,8 @@ from pipeline.errors import PipelineError
 
 # Above this many disparity levels, the near field is matched at half resolution (see `compute_disparity`).
 FULL_RESOLUTION_LEVELS = 128
+# ... and then only the first this many disparities (the far field) are searched at full resolution.
+FULL_RESOLUTION_LEVELS_FINE = 128
 
 
 @dataclass
@@ -225,10 +227,11 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     coarse_conf = cv2.resize(coarse.confidence, (width, height), interpolation=cv2.INTER_NEAREST)
     coarse_measured = cv2.resize(coarse.measured.astype(np.uint8), (width, height),
                                  interpolation=cv2.INTER_NEAREST).astype(bool)
-    fine = _single_scale(left, right, min_disparity, full_resolution_levels, **options)
+    fine_levels = _round16(min(FULL_RESOLUTION_LEVELS_FINE, full_resolution_levels))
+    fine = _single_scale(left, right, min_disparity, fine_levels, **options)
     # The fine search only reaches min + full_resolution_levels; trust it where the coarse map says the
     # surface lies comfortably inside that range.
-    limit = min_disparity + full_resolution_levels - 4
+    limit = min_disparity + fine_levels - 4
     use_fine = np.isfinite(fine.disparity) & ((upsampled < limit) | ~np.isfinite(upsampled))
     use_fine &= fine.disparity < limit
     disparity = np.where(use_fine, fine.disparity, upsampled).astype(np.float32)
