@@ -7,7 +7,8 @@ pipeline.stereo.compute_disparity; both over the dataset's [stereo] range.
 
 Speed: each method on 1024x768 pairs (the rendered scenes, at their geometry-derived search range, and a
 Middlebury pair resized to 1024x768 at 128 levels), OpenCV limited to 2 threads, median of 3 runs after a
-warm-up. Memory: in a fresh child process that has loaded the pair, the peak resident set size is reset
+warm-up; also the process CPU seconds (all threads), which a busy shared machine inflates less than the
+wall clock, and the 1-minute load average at the end, to read the wall figures by. Memory: in a fresh child process that has loaded the pair, the peak resident set size is reset
 (/proc/self/clear_refs, Linux) and the peak after the runs (VmHWM) minus the resident size before them is
 reported: what matching one pair adds at its peak, OpenCV's own buffers included (tracemalloc would miss
 those). Where the reset is not available, the ru_maxrss difference is reported and marked not exact.
@@ -50,13 +51,14 @@ try:  # reset the peak (VmHWM) to the current resident size (Linux >= 4.0)
 except OSError:
     resident_before, exact = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, False
 run(left, right, low, count)
-times = []
+times, cpu = [], []
 for _ in range(3):
-    started = time.perf_counter()
+    started, started_cpu = time.perf_counter(), time.process_time()
     run(left, right, low, count)
     times.append(time.perf_counter() - started)
+    cpu.append(time.process_time() - started_cpu)
 peak = status("VmHWM") if exact else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({"seconds": sorted(times)[1], "peak_rss_added_mib": (peak - resident_before) / 1024.0,
+print(json.dumps({"seconds": sorted(times)[1], "cpu_seconds": sorted(cpu)[1], "peak_rss_added_mib": (peak - resident_before) / 1024.0,
                   "num_disparities": count, "memory_exact": exact}))
 """
 
@@ -106,6 +108,7 @@ def speed() -> dict:
             result = json.loads(completed.stdout.strip().splitlines()[-1])
             row["num_disparities"] = result["num_disparities"]
             row[f"{method}_seconds"] = round(result["seconds"], 3)
+            row[f"{method}_cpu_seconds"] = round(result["cpu_seconds"], 3)
             row[f"{method}_peak_rss_added_mib"] = round(result["peak_rss_added_mib"], 1)
             row["memory_exact"] = result["memory_exact"]
         row["time_ratio_ours_over_plain"] = round(row["ours_seconds"] / row["plain_seconds"], 2)
@@ -122,5 +125,6 @@ def run() -> dict:
         "per_1024x768_pair": timings,
         "target_seconds": 1.0,
         "threads": 2,
+        "load_average_1min": round(__import__("os").getloadavg()[0], 2),
         "memory_measure": "fresh child, peak RSS reset via /proc/self/clear_refs: VmHWM after minus VmRSS before (MiB)",
     }
