@@ -28,7 +28,7 @@ import pycolmap
 from datasets import Dataset, Intrinsics, read_image
 from pipeline.cloud import points_from_disparity
 from pipeline.errors import PipelineError
-from pipeline.reconstruction import Reconstruction, transform_points
+from pipeline.reconstruction import Reconstruction
 from pipeline.rectify import match_features
 from pipeline.stereo import compute_disparity_detailed
 
@@ -378,4 +378,4 @@ def _clean_cloud(points: np.ndarray, colors: np.ndarray, voxel_fraction: float =
             np.clip(np.asarray(cloud.colors) * 255.0 + 0.5, 0, 255).astype(np.uint8))
 
 
-__all__ = ["reconstruct_multiview", "structure_from_motion", "rectify_pair", "neighbour_pairs", "transform_points"]
+__all__ = ["reconstruct_multiview", "structure_from_motion", "rectify_pair", "neighbour_pairs", "metric_scale"]

@@ -17,7 +17,7 @@ import numpy as np
 from datasets import Dataset, read_image
 from pipeline.cloud import points_from_disparity
 from pipeline.errors import PipelineError
-from pipeline.reconstruction import Reconstruction, transform_points  # noqa: F401  (re-exported)
+from pipeline.reconstruction import Reconstruction
 from pipeline.stereo import compute_disparity_detailed, disparity_range
 
 __all__ = ["Reconstruction", "reconstruct", "reconstruct_stereo"]
