@@ -15,6 +15,7 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import multiprocessing
+import os
 import queue as queue_module
 import threading
 import time
@@ -79,8 +80,9 @@ def run_batch(paths: Sequence[str | Path], out_root: str | Path, job: Job, setti
     scheduler="tcp://HOST:PORT" (or any address dask.distributed.Client accepts): that cluster's workers,
     which must see the same file system paths and have touchability installed.
     """
-    paths = [str(Path(p)) for p in paths]
-    out_root = str(Path(out_root))
+    # Absolute paths: a Dask worker on another machine (or another working directory) must find the same files.
+    paths = [str(Path(p).resolve()) for p in paths]
+    out_root = str(Path(out_root).resolve())
     settings = dict(settings or {})
     Path(out_root).mkdir(parents=True, exist_ok=True)
     if workers < 1:
@@ -111,7 +113,9 @@ def _run_processes(paths, out_root, job, settings, workers, display) -> dict:
             manager = stack.enter_context(context.Manager())
             events = manager.Queue()
             stack.enter_context(display.listening(events))
-        pool = stack.enter_context(concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context))
+        threads = max(1, (os.cpu_count() or 1) // workers)
+        pool = stack.enter_context(concurrent.futures.ProcessPoolExecutor(
+            max_workers=workers, mp_context=context, initializer=_limit_threads, initargs=(threads,)))
         futures = {pool.submit(guarded, job, path, out_root, settings, events): path for path in paths}
         for future in concurrent.futures.as_completed(futures):
             path = futures[future]
@@ -121,6 +125,20 @@ def _run_processes(paths, out_root, job, settings, workers, display) -> dict:
                 results[path] = Outcome(path, Path(path).name, "failed", f"worker died: {error!r}").to_dict()
             display.finished(results[path])
     return results
+
+
+def _limit_threads(threads: int) -> None:
+    """Worker start-up: share the cores between the workers instead of each library taking them all.
+
+    Runs before the job imports OpenCV / Open3D (their OpenMP pools read the variable at import). The
+    results do not depend on the thread count; only the speed does.
+    """
+    for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[variable] = str(threads)
+    with contextlib.suppress(ImportError):
+        import cv2
+
+        cv2.setNumThreads(threads)
 
 
 def _run_dask(paths, out_root, job, settings, scheduler, display) -> dict:

@@ -134,8 +134,11 @@ def write_report(destination, results: Mapping, image: np.ndarray | None, overla
             figure = membership() if membership is not None else None
             if figure is not None:
                 _save(pdf, figure)
+            text = _notes_text(results)
+            if figure is None:
+                text += "\n(the membership-function page is missing: no plotting function in this build)"
             fig = Figure(figsize=(11, 8.5))
-            fig.text(0.05, 0.95, _notes_text(results), va="top", family="monospace", fontsize=8, wrap=True)
+            fig.text(0.05, 0.95, text, va="top", family="monospace", fontsize=8, wrap=True)
             _save(pdf, fig)
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import re
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -172,9 +173,25 @@ def score_targets(records: list[dict], reach_cm: float, threshold: float) -> lis
     """(tindex %, rank, touchable, reason) per record, from the fuzzy system's `score`."""
     columns = {name: np.array([r[name] for r in records], dtype=float)
                for name in ("size_cm2", "distance_cm", "orientation_deg", "sv")}
-    result = touchability_system().score(columns["size_cm2"], columns["distance_cm"], columns["orientation_deg"],
-                                         columns["sv"], reach_cm=reach_cm, threshold=threshold,
-                                         ids=[r["id"] for r in records])
+    import warnings
+
+    from fuzzy import FuzzyInputWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        # The fuzzy system warns when it clips an input to its universe: that belongs in the target's notes,
+        # not on the terminal over the progress bars.
+        warnings.simplefilter("always", FuzzyInputWarning)
+        result = touchability_system().score(columns["size_cm2"], columns["distance_cm"], columns["orientation_deg"],
+                                             columns["sv"], reach_cm=reach_cm, threshold=threshold,
+                                             ids=[r["id"] for r in records])
+    for warning in caught:
+        if not issubclass(warning.category, FuzzyInputWarning):
+            warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
+            continue
+        text = str(warning.message)
+        for record in records:
+            if re.search(rf"\btarget {re.escape(str(record['id']))}\b", text) and "notes" in record:
+                record["notes"].append(text)
     return _unpack_scores(result, len(records))
 
 
