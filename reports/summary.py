@@ -125,7 +125,7 @@ def write_summary(out_root: str | Path, outcomes: Sequence, *, paper_dir: Path |
                 pdf.savefig(draw())
             for outcome, results in loaded:
                 if results is not None and "/rendered/" not in Path(outcome.path).as_posix() + "/":
-                    pdf.savefig(_scene_page(out_root / outcome.name, results))
+                    pdf.savefig(_scene_page(out_root / outcome.name, results, outcome.path))
             pdf.savefig(_failures_page(loaded))
 
 
@@ -176,7 +176,10 @@ def _study_page(rows: list[dict]):
         ok = np.isfinite(measured)
         ax.scatter(truth[ok], measured[ok], s=14, color=colour, label=f"{label} ({ok.sum()} of {len(rows)} sized)")
         top = float(np.nanmax(np.r_[truth, measured[ok]])) * 1.1
-        ax.plot([0, top], [0, top], color="k", linewidth=0.8, label="= truth")
+        low = float(np.nanmin(np.r_[truth, measured[ok]])) * 0.9
+        ax.plot([low, top], [low, top], color="k", linewidth=0.8, label="= truth")
+        ax.set_xscale("log")
+        ax.set_yscale("log")  # sizes span decades, and a failed match can be off by one
         median = study["methods"][method]["all"]["area_abs_rel_error_median"]
         ax.set_title(f"{label}: median |size error| "
                      + ("-" if median is None else f"{100 * median:.1f}%"), fontsize=10)
@@ -186,6 +189,7 @@ def _study_page(rows: list[dict]):
         axes[1, 1].scatter(distance[ok], 100 * (measured[ok] / truth[ok] - 1), s=12, color=colour, label=label)
     ax = axes[1, 1]
     ax.axhline(0, color="k", linewidth=0.8)
+    ax.set_yscale("symlog", linthresh=100)  # linear within +-100 %, logarithmic beyond (the outliers)
     ax.set_xlabel("true distance (cm)")
     ax.set_ylabel("size error (%)")
     ax.set_title("size error by range", fontsize=10)
@@ -229,37 +233,60 @@ def _paper_page(paper_dir):
     for index, table in enumerate(tables):
         ax = fig.add_subplot(len(tables), 1, index + 1)
         ax.set_axis_off()
-        ax.set_title(f"{table['title']}, reach {table['reach_cm']:g} cm", fontsize=10)
+        same_order = [r["rank"] for r in table["rows"]] == [r["paper_rank"] for r in table["rows"]]
+        agree = sum(r["touchable"] == r["paper_touchable"] for r in table["rows"])
+        ax.set_title(f"{table['title']}, reach {table['reach_cm']:g} cm: rank order "
+                     f"{'matches' if same_order else 'differs from'} the paper's; touchable agrees on {agree} of "
+                     f"{len(table['rows'])}", fontsize=10)
         cells = [[r["id"], f"{r['size_cm2']:g}", f"{r['orientation_deg']:g}", f"{r['distance_cm']:g}", f"{r['sv']:g}",
                   f"{r['paper_tindex']:g}", f"{r['tindex']:.1f}", r["paper_rank"], r["rank"],
                   "yes" if r["paper_touchable"] else "no", "yes" if r["touchable"] else "no"] for r in table["rows"]]
         tab = ax.table(cellText=cells, loc="upper center", cellLoc="center",
-                       colLabels=["rock", "size cm\u00b2", "orient. \u00b0", "dist. cm", "SV", "paper TIndex %",
-                                  "our TIndex %", "paper rank", "our rank", "paper touchable", "our touchable"])
+                       colLabels=["rock", "size\ncm\u00b2", "orientation\n\u00b0", "distance\ncm", "SV",
+                                  "paper\nTIndex %", "our\nTIndex %", "paper\nrank", "our\nrank", "paper\ntouchable",
+                                  "our\ntouchable"])
         tab.auto_set_font_size(False)
         tab.set_fontsize(8)
+        for (row, _), cell in tab.get_celld().items():
+            if row == 0:
+                cell.set_height(cell.get_height() * 2)
     return fig
 
 
-def _scene_page(out_dir: Path, results: dict):
-    import matplotlib.image
+def _scene_page(out_dir: Path, results: dict, dataset_path: str | None = None):
+    """A real scene: its left image, the disparity we computed, the ranked map and the stages' notes."""
+    import textwrap
 
+    import matplotlib.image
     from matplotlib.figure import Figure
 
-    from datasets import read_pfm
+    from datasets import load, read_image, read_pfm
 
-    fig = Figure(figsize=(11, 6), layout="constrained")
-    left, right = fig.subplots(1, 2)
-    fig.suptitle(f"{results['dataset']}: {len(results['segments'])} rocks segmented"
-                 + (", approximate geometry" if results["approximate"] else ""), fontsize=12)
+    fig = Figure(figsize=(11, 8.5), layout="constrained")
+    fig.suptitle(f"{results['dataset']}: {len(results['segments'])} rocks segmented, "
+                 f"{len(results['targets']) if results['scored'] else 'none'} scored"
+                 + (" (approximate geometry)" if results["approximate"] else ""), fontsize=12)
+    (image_ax, disparity_ax), (map_ax, notes_ax) = fig.subplots(2, 2)
+    image_ax.set_axis_off()
+    try:
+        dataset = load(dataset_path) if dataset_path else None
+        left = dataset.left if dataset is not None and dataset.kind == "stereo" else (
+            dataset.reference_image if dataset is not None else None)
+        if left is not None:
+            image_ax.imshow(read_image(left))
+            image_ax.set_title(f"left image ({Path(left).name})", fontsize=9)
+    except Exception as error:  # the summary still shows the rest of the scene
+        image_ax.set_title(f"left image unavailable: {error}", fontsize=8)
     disparity = read_pfm(out_dir / "disparity.pfm")
-    image = left.imshow(disparity, cmap="magma")
-    fig.colorbar(image, ax=left, shrink=0.7, label="disparity (px)")
-    left.set_title(f"disparity ({np.isfinite(disparity).mean() * 100:.0f}% of pixels)", fontsize=10)
-    left.set_axis_off()
-    right.imshow(matplotlib.image.imread(out_dir / "ranked_map.png"))
-    right.set_axis_off()
-    right.set_title("ranked map" if results["scored"] else f"not scored: {results['reason'][:60]}...", fontsize=9)
+    image = disparity_ax.imshow(disparity, cmap="magma")
+    fig.colorbar(image, ax=disparity_ax, shrink=0.8, label="disparity (px)")
+    disparity_ax.set_title(f"our disparity ({np.isfinite(disparity).mean() * 100:.0f}% of pixels)", fontsize=9)
+    disparity_ax.set_axis_off()
+    map_ax.imshow(matplotlib.image.imread(out_dir / "ranked_map.png"))
+    map_ax.set_axis_off()
+    notes = ([f"not scored: {results['reason']}"] if not results["scored"] else []) + list(results["notes"])
+    notes_ax.set_axis_off()
+    notes_ax.text(0, 1, "\n".join(textwrap.fill(f"- {n}", 70) for n in notes[:14]), va="top", fontsize=7)
     return fig
 
 
