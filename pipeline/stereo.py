@@ -4,7 +4,8 @@ Plain SGBM (`plain_sgbm`, the baseline of `make bench`) leaves three kinds of ho
 (uniqueness, its own left-right check, speckles), occlusions, and the left border, where a left pixel's
 match would lie left of the right image and SGBM gives up on `num_disparities` columns. `compute_disparity`:
 
-1. matches on colour (SGBM's cost sums the channels: three times the evidence of grey);
+1. matches on colour (SGBM's cost sums the channels: more evidence than grey), on one channel when the
+   pair is grey stored as RGB;
 2. pads both images left and right by the search range, so every column of the original image gets the
    full search range; a match that falls off the right image lands on replicated border pixels, which the
    left-right check then rejects instead of SGBM silently dropping the columns;
@@ -84,6 +85,16 @@ def plain_sgbm(left: np.ndarray, right: np.ndarray, min_disparity: int = 0, num_
     disparity = raw.astype(np.float32) / 16.0
     disparity[raw < (int(min_disparity) * 16)] = np.nan  # SGBM writes (minDisparity - 1) * 16 where invalid
     return disparity
+
+
+def _matching_images(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Contiguous copies to match on; a grey pair stored as RGB (Navcam) is matched on one channel, which
+    carries all its evidence at about two thirds of the cost."""
+    if left.ndim == 3 and left.shape[2] >= 3:
+        grey = all(np.array_equal(image[..., 0], image[..., c]) for image in (left, right) for c in (1, 2))
+        if grey:
+            return np.ascontiguousarray(left[..., 0]), np.ascontiguousarray(right[..., 0])
+    return np.ascontiguousarray(left), np.ascontiguousarray(right)
 
 
 def _left_right_consistent(disp_left16: np.ndarray, disp_right16: np.ndarray, min_disparity: int,
@@ -205,8 +216,7 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     _check_pair(left, right)
     if num_disparities <= 0:
         raise PipelineError(f"stereo: num_disparities must be positive, got {num_disparities}")
-    left = np.ascontiguousarray(left)
-    right = np.ascontiguousarray(right)
+    left, right = _matching_images(left, right)
     options = dict(block_size=block_size, lr_tolerance=lr_tolerance, wls_lambda=wls_lambda, wls_sigma=wls_sigma,
                    speckle_fraction=speckle_fraction, fill=fill, max_hole_fraction=max_hole_fraction,
                    max_fill_px=max_fill_fraction * left.shape[1], uniqueness=uniqueness, min_texture=min_texture)
