@@ -34,7 +34,7 @@ def draw(out: Path) -> None:
     axes[0].imshow(rec.left)
     axes[0].set_title("rectified left (from SIFT matches)")
     shown = axes[1].imshow(np.where(depth < 80.0, depth, np.nan), cmap="viridis_r", vmin=5, vmax=80)
-    axes[1].set_title("depth, m (blank: no estimate)")
+    axes[1].set_title("depth, m (blank: none, or beyond 80 m)")
     figure.colorbar(shown, ax=axes[1], fraction=0.046)
     for axis in axes[:2]:
         axis.set_xticks([])
