@@ -4,7 +4,9 @@ The recipe (every choice is a keyword of `segment_rocks`):
 
 1. **Working frame.** The arm frame (+Z up) when the dataset has an [arm]; otherwise the left-camera frame,
    with "up" taken as the camera's -y (a note says so, and RockSegment.points_arm then holds camera-frame points).
-2. **Sky and distant terrain.** Pixels without a 3-D estimate (NaN: sky, occlusions) are never rocks. Points
+2. **Sky and distant terrain.** Pixels without a 3-D estimate (NaN: sky, occlusions) are never rocks, nor are
+   pixels whose disparity puts their match outside the right image (u - d < 0: nothing was measured there;
+   `ignore_outside_right=False` keeps them, for an exact disparity such as a rendered scene's truth). Points
    farther than `max_range_m` from the arm origin (default: 2 x the arm's reach, horizontally) are dropped,
    and so are points whose expected depth noise is too coarse to tell a rock from the ground
    (3 sigma_z > `max_height_threshold_m`, with sigma_z = z^2 sigma_d / (f B), sigma_d = `disparity_noise_px`).
@@ -12,7 +14,7 @@ The recipe (every choice is a keyword of `segment_rocks`):
    an arm frame, a dominant plane tilted more than 30 deg from +Z is not the ground (a rock or a wall filling
    the view): nothing is segmented and a note says so. Then a
    local refinement for undulating terrain: a polynomial height surface of degree `ground_degree` over the
-   plane plus a grid of local mean heights (`ground_cell_m` cells, bilinear; cells without ground take their
+   plane plus a grid of local median heights (`ground_cell_m` = 15 cm cells, bilinear; cells without ground take their
    nearest neighbour's), fitted by iterative trimming, loose (5 cm) to tight: in the end only points at most
    half the height threshold above the current surface count (rocks stand above the ground, so the fit is
    asymmetric). `GroundModel.height` is the height above that local surface.
@@ -153,7 +155,8 @@ class Segmentation:
 
 
 def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, degree: int, trim_m: float,
-                grid_cell_m: float, seed: int, notes: list[str], max_tilt_deg: float = 30.0) -> GroundModel:
+                grid_cell_m: float, seed: int, notes: list[str], max_tilt_deg: float = 30.0,
+                ground_quantile: float = 0.5) -> GroundModel:
     import open3d as o3d
 
     rng = np.random.default_rng(seed)
@@ -201,10 +204,11 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
             counts = np.bincount(flat[keep], minlength=size)
             filled = counts >= 20
             if filled.any():
-                # per-cell median of the kept residuals (robust to stray stereo points)
+                # per-cell lower quantile of the kept residuals: robust to stray stereo points, and biased
+                # against the low rims of rocks that the trim still lets in (rocks only ever add height)
                 order = np.lexsort((residual[keep], flat[keep]))
                 starts = np.r_[0, np.cumsum(counts)[:-1]]
-                middle = np.where(filled, starts + counts // 2, 0)
+                middle = np.where(filled, starts + (counts * ground_quantile).astype(int), 0)
                 medians = residual[keep][order][np.minimum(middle, max(int(keep.sum()) - 1, 0))]
                 grid = np.where(filled, medians, 0.0).reshape(shape)
                 missing = ~filled.reshape(shape)
@@ -305,7 +309,7 @@ def segment_rocks(
     max_range_m: float | None = None,
     ransac_threshold_m: float = 0.02,
     ground_degree: int = 2,
-    ground_cell_m: float = 0.25,
+    ground_cell_m: float = 0.15,
     jump_m: float = 0.03,
     jump_relative: float = 0.03,
     prominence_m: float = 0.02,
@@ -313,6 +317,7 @@ def segment_rocks(
     min_size_m: float = 0.05,
     min_height_ratio: float = 0.12,
     grow_px: int = 25,
+    ignore_outside_right: bool = True,
     seed: int = 0,
 ) -> Segmentation:
     """Find the ground and every rock standing on it (see the module docstring for each step and keyword)."""
@@ -328,6 +333,15 @@ def segment_rocks(
     h, w = points.shape[:2]
     depth = rec.points_camera[..., 2].astype(np.float64)
     valid = np.isfinite(points).all(axis=2) & (depth > 0)
+    if ignore_outside_right and rec.right is not None and rec.disparity is not None \
+            and rec.disparity.shape == (h, w):
+        # A left pixel whose match would fall left of the right image's first column cannot have been
+        # measured (only padded or extrapolated): not evidence of anything.
+        with np.errstate(invalid="ignore"):
+            unseen = valid & (np.arange(w)[None, :] - rec.disparity < 0)
+        if unseen.any():
+            notes.append(f"{int(unseen.sum())} pixels whose match would lie outside the right image ignored")
+            valid &= ~unseen
     if rec.baseline_m and rec.intrinsics.fx > 0:
         sigma_z = np.where(valid, depth, 0.0) ** 2 * disparity_noise_px / (rec.intrinsics.fx * rec.baseline_m)
     else:
@@ -371,8 +385,17 @@ def segment_rocks(
     count, cores = _components(strong, cut_right, cut_down)
     labels = np.zeros((h, w), dtype=np.int32)
     next_label = 1
+    dropped_swells = 0
     for k in range(1, count + 1):
         region = cores == k
+        # A low, wide region is a terrain swell as a whole: judge it before any split can cut it into pieces
+        # that each look rock-shaped.
+        region_points = points[region]
+        region_extent = np.ptp(ground.in_plane(region_points), axis=0).max()
+        if region_extent >= min_size_m and np.nanmax(heights[region]) < min_height_ratio * region_extent \
+                and region.sum() >= min_pixels:
+            dropped_swells += 1
+            continue
         ys, xs = np.nonzero(region)
         y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
         crop = region[y0:y1, x0:x1]
@@ -390,7 +413,7 @@ def segment_rocks(
     from scipy.ndimage import binary_fill_holes, find_objects
 
     rocks: list[RockSegment] = []
-    dropped_small = dropped_swells = 0
+    dropped_small = 0
     first_pixel = []
     for k, box in enumerate(find_objects(labels), start=1):
         if box is None:

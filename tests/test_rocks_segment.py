@@ -71,9 +71,9 @@ def test_tiny_rocks_are_dropped_with_a_note():
 
 
 def test_a_rock_cut_by_the_border_is_kept_and_flagged():
-    scene = Scene(rocks=[Ellipsoid((-0.9, 1.2), (0.15, 0.1, 0.08))])
+    scene = Scene(rocks=[Ellipsoid((0.9, 1.2), (0.15, 0.1, 0.08))])
     rec, _, labels = build(scene)
-    assert (labels[:, 0] == 1).any()  # the scene really cuts it
+    assert (labels[:, -1] == 1).any()  # the scene really cuts it
     seg = segment_rocks(rec, disparity_noise_px=0)
     assert len(seg.rocks) == 1 and seg.rocks[0].touches_border
     assert any("border" in note for note in seg.notes)
@@ -138,3 +138,15 @@ def test_ground_model_height_is_distance_along_the_normal():
     model = GroundModel.plane([0, 0, 2.0], 1.0)  # z = -0.5
     np.testing.assert_allclose(model.height(np.array([[3.0, -1.0, 0.25], [0, 0, -0.5]])), [0.75, 0.0])
     np.testing.assert_allclose(model.local_normal([0, 0, 0]), [0, 0, 1])
+
+
+def test_pixels_whose_match_falls_outside_the_right_image_are_ignored():
+    scene = Scene(rocks=[Ellipsoid((-0.9, 1.2), (0.15, 0.1, 0.08))])  # cut by the left border
+    rec, _, labels = build(scene)
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    u = np.arange(rec.left.shape[1])[None, :]
+    unseen = u - rec.disparity < 0
+    assert unseen.any() and all(not (r.mask & unseen).any() for r in seg.rocks)
+    assert any("outside the right image" in note for note in seg.notes)
+    kept = segment_rocks(rec, disparity_noise_px=0, ignore_outside_right=False)
+    assert len(kept.rocks) == 1 and kept.rocks[0].touches_border
