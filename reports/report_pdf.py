@@ -18,6 +18,7 @@ TABLE_COLUMNS = (
     ("touchable", "touchable", "{}"), ("in_rigid_workspace", "in rigid\nworkspace", "{}"),
 )
 ROWS_PER_PAGE = 28
+NOTE_LINES_PER_PAGE = 70
 
 
 def draw_left_image(ax, image: np.ndarray, overlays: Sequence[Mapping]) -> None:
@@ -134,12 +135,17 @@ def write_report(destination, results: Mapping, image: np.ndarray | None, overla
             figure = membership() if membership is not None else None
             if figure is not None:
                 _save(pdf, figure)
-            text = _notes_text(results)
+            import textwrap
+
+            lines = [part for line in _notes_text(results).splitlines()
+                     for part in textwrap.wrap(line, 160, subsequent_indent="      ") or [""]]
             if figure is None:
-                text += "\n(the membership-function page is missing: no plotting function in this build)"
-            fig = Figure(figsize=(11, 8.5))
-            fig.text(0.05, 0.95, text, va="top", family="monospace", fontsize=8, wrap=True)
-            _save(pdf, fig)
+                lines.append("(the membership-function page is missing: no plotting function in this build)")
+            pages = [lines[i:i + NOTE_LINES_PER_PAGE] for i in range(0, len(lines), NOTE_LINES_PER_PAGE)]
+            for page in pages:
+                fig = Figure(figsize=(11, 8.5))
+                fig.text(0.04, 0.96, "\n".join(page), va="top", family="monospace", fontsize=7.5)
+                _save(pdf, fig)
 
 
 def _notes_text(results: Mapping) -> str:
@@ -152,12 +158,13 @@ def _notes_text(results: Mapping) -> str:
     lines.append(f"rocks segmented: {len(results.get('segments', []))}, scored: {len(results.get('targets', []))}")
     lines.append("notes:")
     lines += [f"  - {note}" for note in results.get("notes", [])] or ["  (none)"]
-    for target in results.get("targets", []):
-        for note in target.get("notes", []):
-            lines.append(f"  - rock {target['id']}: {note}")
-        if target.get("reason"):
-            lines.append(f"  - rock {target['id']}: {target['reason']}")
-    lines.append("versions: " + ", ".join(f"{k} {v}" for k, v in results.get("versions", {}).items()))
+    for target in sorted(results.get("targets", []), key=lambda t: t["rank"]):
+        notes = list(target.get("notes", []))
+        if target.get("reason") and not any(n.startswith(target["reason"]) for n in notes):
+            notes.append(target["reason"])
+        for note in notes:
+            lines.append(f"  - rank {target['rank']} (rock {target['id']}): {note}")
+    lines.insert(6, "versions: " + ", ".join(f"{k} {v}" for k, v in results.get("versions", {}).items()))
     return "\n".join(lines)
 
 
