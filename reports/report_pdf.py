@@ -2,8 +2,8 @@
 
 Pages: (1) the left image with each rock's outline, its five stereo-matched points P1..P4 and centroid C0 (the
 paper's Figure 2) and its rank; (2) the ranked map (reports/ranked_map.py, the paper's Figure 12); (3) the
-table of targets, like the paper's Tables 3 and 4; (4) the membership functions of the fuzzy system in use;
-(5) settings, notes and versions.
+table of targets, like the paper's Tables 3 and 4; (4) the membership functions of the fuzzy system in use (one page per variable, distance scaled to the
+dataset's reach); (5) settings, notes and versions.
 """
 from __future__ import annotations
 
@@ -90,20 +90,25 @@ def draw_table(fig, results: Mapping, rows: list[list[str]], title: str) -> None
             cell.set_facecolor("#d8f5d0")
 
 
-def membership_figure():
-    """The membership functions of the fuzzy system in use, drawn by the fuzzy helper's plotting function."""
+MEMBERSHIP_VARIABLES = ("size", "distance", "orientation", "sv", "tindex")
+
+
+def membership_figures(results: Mapping) -> list:
+    """The membership functions of the fuzzy system in use (distance scaled to this dataset's reach), one
+    figure per variable, drawn by the fuzzy figures' own plotting function (reports/figures_fuzzy.py)."""
     try:
-        from reports.figures_fuzzy import plot_membership_functions
-    except ImportError:  # TODO(issue 2): the fuzzy helper's plotting function has not landed yet
-        return None
+        from reports.figures_fuzzy import membership_figure
+    except ImportError:
+        return []
     from reports.run import touchability_system
 
-    return plot_membership_functions(touchability_system())
+    reach_cm = 100.0 * (results.get("arm_reach_m") or 2.3)
+    return [membership_figure(touchability_system(), variable, reach_cm=reach_cm) for variable in MEMBERSHIP_VARIABLES]
 
 
 def write_report(destination, results: Mapping, image: np.ndarray | None, overlays: Sequence[Mapping],
-                 membership=membership_figure) -> None:
-    """Write report.pdf atomically. `membership` returns the membership-function figure (None: page omitted)."""
+                 membership=membership_figures) -> None:
+    """Write report.pdf atomically. `membership(results)` returns the membership-function figures (a list)."""
     from matplotlib.backends.backend_pdf import PdfPages
     from matplotlib.figure import Figure  # not pyplot: no global state, safe in threads (Dask workers)
 
@@ -132,14 +137,14 @@ def write_report(destination, results: Mapping, image: np.ndarray | None, overla
                 draw_table(fig, results, page, f"{name}: targets, sized by {settings.get('sizing', '?')}, "
                                                f"touchable above {settings.get('threshold', 80):g}%{suffix}")
                 _save(pdf, fig)
-            figure = membership() if membership is not None else None
-            if figure is not None:
+            figures = list(membership(results)) if membership is not None else []
+            for figure in figures:
                 _save(pdf, figure)
             import textwrap
 
             lines = [part for line in _notes_text(results).splitlines()
                      for part in textwrap.wrap(line, 160, subsequent_indent="      ") or [""]]
-            if figure is None:
+            if not figures:
                 lines.append("(the membership-function page is missing: no plotting function in this build)")
             pages = [lines[i:i + NOTE_LINES_PER_PAGE] for i in range(0, len(lines), NOTE_LINES_PER_PAGE)]
             for page in pages:

@@ -146,15 +146,25 @@ def test_report_pdf_has_every_page(tmp_path):
     mask[5:15, 5:15] = True
     membership_pages = []
 
-    def membership():
-        fig = plt.figure()
-        membership_pages.append(fig)
-        return fig
+    def membership(results):
+        membership_pages.append(results["dataset"])
+        return [plt.figure(), plt.figure()]
 
     write_report(tmp_path / "report.pdf", table1_results(), image, [{"id": 7, "mask": mask, "five_points": None, "rank": 1}],
                  membership=membership)
     data = (tmp_path / "report.pdf").read_bytes()
     assert data.startswith(b"%PDF")
-    # image, map, table, membership functions, notes
-    assert len(re.findall(rb"/Type\s*/Page(?![s\w])", data)) == 5
-    assert membership_pages  # the membership page was drawn
+    # image, map, table, two membership pages, notes
+    assert len(re.findall(rb"/Type\s*/Page(?![s\w])", data)) == 6
+    assert membership_pages == ["table1"]
+
+
+def test_membership_pages_come_from_the_fuzzy_figures(tmp_path):
+    from reports.report_pdf import MEMBERSHIP_VARIABLES, membership_figures
+
+    figures = membership_figures({"arm_reach_m": 1.0})
+    assert len(figures) == len(MEMBERSHIP_VARIABLES)
+    titles = [fig.axes[0].get_title() for fig in figures]
+    assert "reach 100 cm" in titles[1]
+    for fig in figures:
+        plt.close(fig)
