@@ -187,3 +187,79 @@ def evaluate_scene(targets, labels: np.ndarray, truth, min_visible_px: int = 400
         "false_targets": [int(targets[i].id) for i in range(len(targets)) if i not in matches],
         "rows": rows,
     }
+
+
+def rendered_stereo_scenes(root) -> list:
+    """The rendered stereo scenes under `root` (datasets.Dataset with truth, labels and disparity_true), sorted."""
+    from datasets import discover, load
+
+    scenes = []
+    for folder in discover(root):
+        dataset = load(folder)
+        if dataset.kind == "stereo" and dataset.truth is not None and dataset.labels is not None \
+                and dataset.disparity_true is not None:
+            scenes.append(dataset)
+    return scenes
+
+
+def evaluate_rendered(datasets, *, true_disparity: bool, min_visible_px: int = 400) -> dict:
+    """Segment, size and score the rendered scenes against their truth, pooled over the scenes.
+
+    true_disparity=True: exact points from disparity_true.pfm (segmentation told the disparity is exact:
+    no depth-noise margin, pixels outside the right image kept); False: `pipeline.reconstruct.reconstruct`
+    (dense SGBM) with the default segmentation. Returns per-scene detection, pooled recall/precision, the study
+    (`sizing_study`) of the matched rocks with >= min_visible_px visible pixels, the rows, and timings.
+    """
+    import time
+
+    from pipeline.segment import segment_rocks
+    from pipeline.targets import measure_targets
+
+    scenes, rows = [], []
+    seconds = {"reconstruct": 0.0, "segment": 0.0, "measure": 0.0}
+    for dataset in datasets:
+        started = time.perf_counter()
+        if true_disparity:
+            rec = truth_reconstruction(dataset)
+        else:
+            from pipeline.reconstruct import reconstruct
+
+            rec = reconstruct(dataset)
+        seconds["reconstruct"] += time.perf_counter() - started
+        started = time.perf_counter()
+        options = {"disparity_noise_px": 0.0, "ignore_outside_right": False} if true_disparity else {}
+        segmentation = segment_rocks(rec, **options)
+        seconds["segment"] += time.perf_counter() - started
+        started = time.perf_counter()
+        targets = measure_targets(rec, segmentation)
+        seconds["measure"] += time.perf_counter() - started
+        labels = _read_labels(dataset.labels)
+        result = evaluate_scene(targets, labels, dataset.truth, min_visible_px)
+        for row in result["rows"]:
+            row["scene"] = dataset.name
+        rows += result["rows"]
+        scenes.append({"scene": dataset.name, **{k: v for k, v in result.items() if k != "rows"},
+                       "rocks_measured": len(targets)})
+    required = sum(s["truth_rocks"] for s in scenes)
+    measured = sum(s["targets"] for s in scenes)
+    return {
+        "scenes": scenes,
+        "recall": sum(s["found"] for s in scenes) / required if required else None,
+        "precision": sum(s["true_detections"] for s in scenes) / measured if measured else None,
+        "study": sizing_study(rows),
+        "rows": rows,
+        "seconds": seconds,
+        "rocks": measured,
+    }
+
+
+def _read_labels(path) -> np.ndarray:
+    """labels.png as uint16 (one rock id per pixel)."""
+    import cv2
+
+    from pipeline.errors import PipelineError
+
+    labels = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if labels is None or labels.ndim != 2:
+        raise PipelineError(f"{path}: not a single-channel label image")
+    return labels

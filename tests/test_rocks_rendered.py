@@ -1,0 +1,91 @@
+"""The must-show figures on the shipped rendered scenes (datasets/rendered, `make datasets`), against truth.json,
+for rocks with >= 400 visible pixels: detection recall and precision >= 95 %, point-cloud footprint-area error
+median <= 5 % and 90th percentile <= 15 %, distance error median <= 2 cm, orientation error median <= 1 deg.
+
+Fast tests: Reconstructions built from the exact disparity (disparity_true.pfm). Slow tests: the same on the
+dense SGBM reconstruction (`pipeline.reconstruct.reconstruct`). Bounds that are not met are marked xfail
+(strict) with the figure measured, so the test turns red the day they are met and the mark must go.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pipeline.study import evaluate_rendered, rendered_stereo_scenes
+
+RENDERED = Path(__file__).resolve().parents[1] / "datasets" / "rendered"
+
+
+def _scenes():
+    scenes = rendered_stereo_scenes(RENDERED) if RENDERED.is_dir() else []
+    if not scenes:
+        pytest.skip("no rendered scenes: run `make datasets`")
+    return scenes
+
+
+@pytest.fixture(scope="module")
+def exact():
+    return evaluate_rendered(_scenes(), true_disparity=True)
+
+
+@pytest.fixture(scope="module")
+def dense():
+    return evaluate_rendered(_scenes(), true_disparity=False)
+
+
+def _cloud(result):
+    return result["study"]["methods"]["cloud"]["all"]
+
+
+def test_every_shipped_stereo_scene_is_evaluated(exact):
+    assert len(exact["scenes"]) >= 4 and exact["study"]["n_rocks"] >= 20
+
+
+def test_detection_recall_and_precision_on_exact_disparity(exact):
+    assert exact["recall"] >= 0.95, exact["scenes"]
+    assert exact["precision"] >= 0.95, exact["scenes"]
+
+
+def test_distance_and_orientation_errors_on_exact_disparity(exact):
+    assert _cloud(exact)["distance_error_cm_median"] <= 2.0
+    assert _cloud(exact)["orientation_error_deg_median"] <= 1.0
+
+
+@pytest.mark.xfail(strict=True, reason="not met: measured footprint-area |error| median 8.4 %, p90 31 % "
+                                        "(ridge-symmetry completion of the hidden side is not accurate enough)")
+def test_footprint_area_error_on_exact_disparity(exact):
+    assert _cloud(exact)["area_abs_rel_error_median"] <= 0.05
+    assert _cloud(exact)["area_abs_rel_error_p90"] <= 0.15
+
+
+def test_the_five_point_method_is_measured_not_bounded(exact):
+    five = exact["study"]["methods"]["five_point"]["all"]
+    assert five["n"] == _cloud(exact)["n"] and five["area_abs_rel_error_median"] is not None
+
+
+@pytest.mark.slow
+def test_precision_on_the_dense_reconstruction(dense):
+    assert dense["precision"] >= 0.95, dense["scenes"]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="not met on dense SGBM: measured recall 90.9 % (bench-stereo-a rock 2 lies "
+                                        "outside the right image's view, rock 4 is 2.7 cm tall; rover-stereo-b "
+                                        "rock 3 leans on rock 2 and is merged with it)")
+def test_recall_on_the_dense_reconstruction(dense):
+    assert dense["recall"] >= 0.95, dense["scenes"]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="not met on dense SGBM: measured footprint-area |error| median 51 %, "
+                                        "p90 111 % (masks grow with the disparity's foreground fattening)")
+def test_footprint_area_error_on_the_dense_reconstruction(dense):
+    assert _cloud(dense)["area_abs_rel_error_median"] <= 0.05
+    assert _cloud(dense)["area_abs_rel_error_p90"] <= 0.15
+
+
+@pytest.mark.slow
+def test_distance_and_orientation_on_the_dense_reconstruction(dense):
+    assert _cloud(dense)["distance_error_cm_median"] <= 2.0
+    assert _cloud(dense)["orientation_error_deg_median"] <= 1.0
