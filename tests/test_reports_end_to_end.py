@@ -18,6 +18,7 @@ from reports.results import validate
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = "bench-stereo-a"
+NO_ARM = ROOT / "datasets" / "middlebury2014_Q" / "ArtL"  # a real pair without [arm]: segmented, not scored
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +42,7 @@ def batch(scene, tmp_path_factory):
     toml.write_text(toml.read_text().replace(f'name = "{SCENE}"', 'name = "corrupt-scene"'))
     (corrupt / "left.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00" * 64)  # a PNG header and nothing else
     out = tmp_path_factory.mktemp("out")
-    code = main(["run", str(scene), str(corrupt), "--out", str(out), "--summary", "--no-progress"])
+    code = main(["run", str(scene), str(NO_ARM), str(corrupt), "--out", str(out), "--summary", "--no-progress"])
     return {"code": code, "out": out, "scene": scene, "corrupt": corrupt}
 
 
@@ -49,7 +50,7 @@ def test_batch_with_a_corrupt_dataset_finishes_the_others_and_fails(batch):
     out = batch["out"]
     assert batch["code"] == 1
     outcomes = {o["name"]: o for o in json.loads((out / "batch.json").read_text())["outcomes"]}
-    assert outcomes[SCENE]["status"] == "done"
+    assert outcomes[SCENE]["status"] == "done" and outcomes["middlebury2014_Q-ArtL"]["status"] == "done"
     assert outcomes["corrupt-scene"]["status"] == "failed"
     assert "left.png" in outcomes["corrupt-scene"]["error"]
     summary_csv = (out / "summary.csv").read_text()
@@ -114,6 +115,17 @@ def test_bad_options_and_a_bad_single_dataset_exit_2(tmp_path, scene, capsys):
     assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
     assert "camera" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()  # nothing written before the inputs were checked
+
+
+def test_a_dataset_without_arm_is_segmented_but_not_scored(batch):
+    folder = batch["out"] / "middlebury2014_Q-ArtL"
+    results = json.loads((folder / "results.json").read_text())
+    validate(results)
+    assert results["scored"] is False and results["targets"] == [] and results["arm_reach_m"] is None
+    assert "[arm]" in results["reason"]
+    assert results["segments"] and all(s["area_px"] > 0 for s in results["segments"])
+    for name in ("ranked_map.png", "report.pdf", "disparity.pfm", "cloud.ply"):
+        assert (folder / name).is_file()
 
 
 @pytest.mark.slow
