@@ -75,7 +75,8 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle, Patch, Wedge
 
-    if ax is None:  # a bare Figure, not pyplot: no global state, safe in threads (Dask workers)
+    own_figure = ax is None
+    if own_figure:  # a bare Figure, not pyplot: no global state, safe in threads (Dask workers)
         ax = Figure(figsize=(10, 7.5), layout="constrained").add_subplot()
     fig = ax.figure
     reach_m = results.get("arm_reach_m")
@@ -147,11 +148,16 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
                     markeredgewidth=2.2, markersize=12, label=f"touchable (> {threshold:g}%)"),
              Line2D([], [], color="0.2", linestyle="--", label=f"reach {reach_cm:g} cm" if reach_cm else "reach"),
              Line2D([], [], color="tab:blue", linestyle="-.", label="rigid workspace (MSL)")]
-    first = ax.legend(handles=sv_handles + marks, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
-                      title="science value (Table 2)", title_fontsize=8, frameon=False)
-    ax.add_artist(first)
-    ax.legend(handles=sector_handles, loc="lower left", bbox_to_anchor=(1.01, 0.0), fontsize=8,
-              title="orientation (Fig. 7)", title_fontsize=8, frameon=False)
+    legends = dict(fontsize=8, title_fontsize=8, frameon=False)
+    if own_figure:  # figure legends in the constrained layout's margin: no second "tight" draw when saving
+        fig.legend(handles=sv_handles + marks, loc="outside right upper", title="science value (Table 2)", **legends)
+        fig.legend(handles=sector_handles, loc="outside right lower", title="orientation (Fig. 7)", **legends)
+    else:
+        first = ax.legend(handles=sv_handles + marks, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                          title="science value (Table 2)", **legends)
+        ax.add_artist(first)
+        ax.legend(handles=sector_handles, loc="lower left", bbox_to_anchor=(1.01, 0.0), title="orientation (Fig. 7)",
+                  **legends)
     ax.text(0.0, -0.3 * extent, "circle diameter: equal-area diameter of the rock, true scale", fontsize=7,
             ha="center", color="0.3")
     return fig
@@ -163,7 +169,7 @@ def save_ranked_map(results: Mapping, destination, dpi: int = 110) -> None:
 
     fig = draw_ranked_map(results)
     with atomic_path(destination) as temporary:
-        fig.savefig(temporary, dpi=dpi, metadata={"Software": None}, bbox_inches="tight")
+        fig.savefig(temporary, dpi=dpi, metadata={"Software": None})
 
 
 def _cylinder_centre_m(cylinder) -> tuple[float, float]:
