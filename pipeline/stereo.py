@@ -35,7 +35,7 @@ from pipeline.errors import PipelineError
 # Above this many disparity levels, the near field is matched at half resolution (see `compute_disparity`).
 FULL_RESOLUTION_LEVELS = 128
 # ... and then only the first this many disparities (the far field) are searched at full resolution.
-FULL_RESOLUTION_LEVELS_FINE = 128
+FULL_RESOLUTION_LEVELS_FINE = 64
 
 
 @dataclass
