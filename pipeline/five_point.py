@@ -106,6 +106,8 @@ def match_along_epipolar(left_gray, right_gray, pixels, min_d: float, max_d: flo
 
     Disparity d means the match sits at u - d in the right image. NaN where there is no reliable match.
     """
+    import math
+
     import cv2
 
     left = np.asarray(left_gray, dtype=np.float32)
@@ -113,41 +115,42 @@ def match_along_epipolar(left_gray, right_gray, pixels, min_d: float, max_d: flo
     pixels = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
     r = window // 2
     h, w = left.shape
+    right_w = right.shape[1]
     out = np.full(len(pixels), np.nan)
-    for i, (u, v) in enumerate(pixels):
-        if not (np.isfinite(u) and np.isfinite(v)):
+    for i, (u, v) in enumerate(pixels.tolist()):
+        if not (math.isfinite(u) and math.isfinite(v)):
             continue
         u, v = int(round(u)), int(round(v))
         if v - r < 0 or v + r >= h or u - r < 0 or u + r >= w:
             continue
         template = left[v - r:v + r + 1, u - r:u + r + 1]
-        if template.std() < 1e-3:
+        if cv2.meanStdDev(template)[1][0, 0] < 1e-3:
             continue
-        d_hi = int(min(np.floor(max_d), u - r))  # the strip must stay inside the right image
-        d_lo = int(max(np.ceil(min_d), u + r - (w - 1)))
+        d_hi = int(min(math.floor(max_d), u - r))  # the strip must stay inside the right image
+        d_lo = int(max(math.ceil(min_d), u + r - (right_w - 1)))
         if d_hi - d_lo < 2:
             continue
         strip = right[v - r:v + r + 1, u - d_hi - r:u - d_lo + r + 1]
         scores = cv2.matchTemplate(strip, template, cv2.TM_CCOEFF_NORMED)[0]
-        j = int(np.argmax(scores))
+        j = int(scores.argmax())
         if scores[j] < min_score or j == 0 or j == len(scores) - 1:
             continue
         if check_left_right:
             # The right patch found must match back to the same left pixel (within 1 px): rejects matches into
             # a region the right camera cannot see (a flank it views edge-on, an occluded strip).
             x = u - (d_hi - j)
-            back_lo = x + int(np.ceil(min_d)) - r
-            back_hi = min(w - 1, x + int(np.floor(max_d)) + r)
-            if x - r < 0 or x + r >= right.shape[1] or back_hi - back_lo < 2 * r + 2 or back_lo < 0:
+            back_lo = x + math.ceil(min_d) - r
+            back_hi = min(w - 1, x + math.floor(max_d) + r)
+            if x - r < 0 or x + r >= right_w or back_hi - back_lo < 2 * r + 2 or back_lo < 0:
                 continue
-            back = cv2.matchTemplate(left[v - r:v + r + 1, back_lo:back_hi + 1], right[v - r:v + r + 1, x - r:x + r + 1],
-                                     cv2.TM_CCOEFF_NORMED)[0]
-            if abs(back_lo + r + int(np.argmax(back)) - u) > 1:
+            back = cv2.matchTemplate(left[v - r:v + r + 1, back_lo:back_hi + 1],
+                                     right[v - r:v + r + 1, x - r:x + r + 1], cv2.TM_CCOEFF_NORMED)[0]
+            if abs(back_lo + r + int(back.argmax()) - u) > 1:
                 continue
-        s_minus, s_0, s_plus = scores[j - 1], scores[j], scores[j + 1]
+        s_minus, s_0, s_plus = float(scores[j - 1]), float(scores[j]), float(scores[j + 1])
         curvature = s_minus - 2 * s_0 + s_plus
         delta = 0.5 * (s_minus - s_plus) / curvature if curvature < 0 else 0.0
-        out[i] = d_hi - (j + float(np.clip(delta, -0.5, 0.5)))
+        out[i] = d_hi - (j + min(0.5, max(-0.5, delta)))
     return out
 
 
@@ -194,8 +197,8 @@ def _gray_patch(image: np.ndarray, v: int, r: int, u0: int, u1: int, blur_sigma:
     left, right = max(0, u0 - m), min(width, max(0, u1) + m)
     patch = image[top:bottom, left:right]
     if patch.ndim == 3:
-        patch = patch[..., 0] * np.float32(0.299) + patch[..., 1] * np.float32(0.587) + patch[..., 2] * np.float32(0.114)
-    patch = patch.astype(np.float32, copy=False)
+        patch = cv2.cvtColor(np.ascontiguousarray(patch), cv2.COLOR_RGB2GRAY)
+    patch = patch.astype(np.float32)
     if m:
         patch = cv2.GaussianBlur(patch, (2 * m + 1, 2 * m + 1), blur_sigma, borderType=cv2.BORDER_REFLECT)
     rows = slice(max(0, v - r) - top, max(0, v - r) - top + min(height, v + r + 1) - max(0, v - r))
@@ -205,6 +208,7 @@ def _gray_patch(image: np.ndarray, v: int, r: int, u0: int, u1: int, blur_sigma:
 
 def five_point_size(mask: np.ndarray, rec, *, window: int = 9, min_score: float = 0.8,
                     inset_fraction=(0.2, 0.2, 0.4, 0.2), blur_sigma: float = 1.0,
+                    rock_depth_fraction: float = 0.35,
                     disparity_search: tuple[float, float] | None = None,
                     bbox: tuple[int, int, int, int] | None = None) -> FivePointSize:
     """The five-point size (cm^2) and centroid (left-camera frame) of one rock; see the module docstring.
@@ -228,14 +232,20 @@ def five_point_size(mask: np.ndarray, rec, *, window: int = 9, min_score: float 
     lo, hi = disparity_search if disparity_search is not None else search_range(rec)
     r = window // 2
     disparities = np.full(5, np.nan)
-    for i, (u, v) in enumerate(matched):
-        u_int, v_int = int(round(u)), int(round(v))
+    for i in (4, 0, 1, 2, 3):  # C0 first: its disparity narrows the search for the four extreme points
+        u_int, v_int = int(round(matched[i][0])), int(round(matched[i][1]))
+        lo_i, hi_i = lo, hi
+        if i != 4 and np.isfinite(disparities[4]):
+            d0 = disparities[4]
+            lo_i, hi_i = max(lo, (1 - rock_depth_fraction) * d0 - 2), min(hi, (1 + rock_depth_fraction) * d0 + 2)
         top = max(0, v_int - r)
-        # The left patch and the right strip it can match along the epipolar line (the same rows).
-        start = max(0, u_int - int(np.floor(hi)) - r)
-        left_patch = _gray_patch(left_image, v_int, r, start, u_int + int(np.ceil(hi)) + r + 1, blur_sigma)
+        # The left patch and the right strip it can match along the epipolar line (the same rows); the left
+        # patch reaches far enough right for the left-right check.
+        start = max(0, u_int - int(np.floor(hi_i)) - r)
+        end = u_int + int(np.ceil(hi_i - lo_i)) + r + 2
+        left_patch = _gray_patch(left_image, v_int, r, start, end, blur_sigma)
         right_strip = _gray_patch(right_image, v_int, r, start, u_int + r + 1, blur_sigma)
-        disparities[i] = match_along_epipolar(left_patch, right_strip, [[u_int - start, v_int - top]], lo, hi,
+        disparities[i] = match_along_epipolar(left_patch, right_strip, [[u_int - start, v_int - top]], lo_i, hi_i,
                                               window=window, min_score=min_score)[0]
     K = rec.intrinsics
     u, v = points.pixels.T

@@ -9,4 +9,6 @@ TOPICS: dict[str, str] = {
     "end_to_end": "end_to_end",
     "stereo": "stereo",
     "render": "render",
+    "fuzzy": "fuzzy_eval",
+    "rocks": "rocks",
 }

@@ -1,0 +1,103 @@
+"""Benchmark "rocks": detection and sizing on the shipped rendered stereo scenes, and the five-point method's speed.
+
+Accuracy (for rocks with >= 400 visible pixels, against truth.json, pooled over the stereo scenes under
+datasets/rendered): detection recall and precision; for each sizing method (point cloud, five-point) the
+footprint-area relative error (|measured / truth - 1|, median and 90th percentile), the distance error and the
+orientation error (medians). Twice: on Reconstructions from the exact disparity (disparity_true.pfm) and on the
+dense SGBM reconstruction (`pipeline.reconstruct.reconstruct`). The study by size class and range is included.
+
+Speed, side by side in one run (shared machines are noisy, so read the ratios): per rock, the five-point method
+(`five_point_size`, mask -> five matches -> size and centroid), the point-cloud sizing (`cloud_size`), and the
+dense route's share (the dense reconstruction of the pair divided by the number of rocks in it). Each is the
+median over the rocks of the best of 5 repeats; OpenCV limited to one thread; the 1-minute load average at the
+end is recorded to read the wall figures by.
+"""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _summary(result: dict) -> dict:
+    methods = result["study"]["methods"]
+    return {
+        "recall": result["recall"], "precision": result["precision"], "rocks_scored": result["study"]["n_rocks"],
+        "cloud": methods["cloud"]["all"], "five_point": methods["five_point"]["all"],
+        "by_size": {m: methods[m]["by_size"] for m in methods},
+        "by_range": {m: methods[m]["by_range"] for m in methods},
+        "scenes": [{k: s[k] for k in ("scene", "recall", "precision", "missed", "false_targets")}
+                   for s in result["scenes"]],
+    }
+
+
+def _best_of(repeats: int, function) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        started = time.perf_counter()
+        function()
+        best = min(best, time.perf_counter() - started)
+    return best
+
+
+def _speed(scenes) -> dict:
+    import cv2
+    import numpy as np
+
+    from pipeline.five_point import five_point_size, search_range
+    from pipeline.reconstruct import reconstruct
+    from pipeline.segment import segment_rocks
+    from pipeline.sizing import cloud_size
+
+    cv2.setNumThreads(1)
+    five, cloud, dense_share = [], [], []
+    for dataset in scenes:
+        started = time.perf_counter()
+        rec = reconstruct(dataset)
+        dense_s = time.perf_counter() - started
+        segmentation = segment_rocks(rec)
+        if not segmentation.rocks:
+            continue
+        dense_share.append(dense_s / len(segmentation.rocks))
+        search = search_range(rec)
+        camera = rec.T_arm_from_camera[:3, 3]
+        for rock in segmentation.rocks:
+            five.append(_best_of(5, lambda: five_point_size(rock.mask, rec, disparity_search=search,
+                                                            bbox=rock.bbox)))
+            cloud.append(_best_of(5, lambda: cloud_size(rock.points_arm, segmentation.ground,
+                                                        camera_arm_m=camera)))
+    five_ms, cloud_ms, dense_ms = (1e3 * float(np.median(x)) for x in (five, cloud, dense_share))
+    return {
+        "rocks_timed": len(five),
+        "five_point_ms_per_rock_median": round(five_ms, 3),
+        "five_point_ms_per_rock_p90": round(1e3 * float(np.percentile(five, 90)), 3),
+        "five_point_target_ms": 1.0,
+        "cloud_sizing_ms_per_rock_median": round(cloud_ms, 3),
+        "dense_reconstruction_ms_per_rock_median": round(dense_ms, 1),
+        "ratio_dense_to_five_point": round(dense_ms / five_ms, 1),
+        "ratio_cloud_to_five_point": round(cloud_ms / five_ms, 2),
+        "opencv_threads": 1,
+        "load_average_1min": round(os.getloadavg()[0], 2),
+    }
+
+
+def run() -> dict:
+    from pipeline.study import evaluate_rendered, rendered_stereo_scenes
+
+    scenes = rendered_stereo_scenes(ROOT / "datasets" / "rendered")
+    if not scenes:
+        raise RuntimeError("no rendered stereo scenes under datasets/rendered: run `make datasets`")
+    exact = evaluate_rendered(scenes, true_disparity=True)
+    dense = evaluate_rendered(scenes, true_disparity=False)
+    return {
+        "scenes": [s.name for s in scenes],
+        "min_visible_px": 400,
+        "targets": {"recall_min": 0.95, "precision_min": 0.95, "cloud_area_error_median_max": 0.05,
+                    "cloud_area_error_p90_max": 0.15, "distance_error_cm_median_max": 2.0,
+                    "orientation_error_deg_median_max": 1.0, "five_point_ms_per_rock_max": 1.0},
+        "true_disparity": _summary(exact),
+        "dense_sgbm": _summary(dense),
+        "speed": _speed(scenes),
+    }
