@@ -346,7 +346,8 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
     T_world_from_rect[:3, 3] = -pair.left.R.T @ pair.left.t
     T_arm = None
     if dataset.arm is not None:
-        if dataset.arm.T_arm_from_world is not None:
+        # T_arm_from_world belongs to the model's world frame; an SfM model has a world frame of its own.
+        if dataset.arm.T_arm_from_world is not None and dataset.model is not None:
             T_arm = np.asarray(dataset.arm.T_arm_from_world) @ T_world_from_rect
         else:
             T_rect = np.eye(4)

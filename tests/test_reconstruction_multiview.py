@@ -172,3 +172,23 @@ def test_rendered_multiview_dense_cloud_matches_the_truth():
         if np.isfinite(point).all():
             # a pixel on the rock's surface lies within the rock's size of its centroid
             assert np.linalg.norm(point - rock.centroid_arm_m) < max(rock.length_m, 0.1)
+
+
+@pytest.mark.slow
+def test_rendered_multiview_without_the_model_lands_in_the_arm_frame():
+    import dataclasses
+
+    if not (RENDERED_MULTIVIEW / "dataset.toml").is_file():
+        pytest.skip("datasets/rendered/rover-multiview is absent: run `make datasets`")
+    ds = dataclasses.replace(datasets.load(RENDERED_MULTIVIEW), model=None)
+    rec = reconstruct(ds)
+    assert any("structure from motion" in note for note in rec.notes)
+    points_arm = rec.points_arm()
+    checked = 0
+    for rock in ds.truth:
+        u, v = np.rint(rec.to_left_pixels(np.array([rock.pixel]))[0]).astype(int)
+        point = points_arm[v, u]
+        if np.isfinite(point).all():
+            assert np.linalg.norm(point - rock.centroid_arm_m) < max(rock.length_m, 0.1)
+            checked += 1
+    assert checked >= len(ds.truth) // 2
