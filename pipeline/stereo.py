@@ -17,8 +17,10 @@ match would lie left of the right image and SGBM gives up on `num_disparities` c
    surface they most resemble; but only holes that evidence surrounds (a hole of at most 1 % of the image,
    or within 3 % of the image width of a measurement): deep inside sky or a blank wall, or far into the
    left border, the filter would only extrapolate, and those pixels stay without an estimate;
-5. for a wide search range (near rocks at hundreds of pixels) matches the near field at half resolution
-   and only the far field, which needs every pixel of disparity precision, at full resolution.
+5. for a wide search range (more than 128 levels: near rocks at hundreds of pixels) matches the whole
+   range at half resolution and only the far field (the first 64 disparities), which needs every pixel
+   of disparity precision, at full resolution: a near rock at 200 px keeps 0.1 % relative precision at
+   half resolution, a far one at 20 px would not.
 
 All steps are whole-array OpenCV / NumPy operations: no Python loop over pixels.
 """
@@ -211,7 +213,7 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     left, right: a rectified pair, uint8 RGB (H, W, 3) or grey (H, W), the same size.
     min_disparity, num_disparities: the search range in px (num rounded up to a multiple of 16).
     full_resolution_levels: a wider range is searched coarse-to-fine: the whole range at half resolution,
-    the first `full_resolution_levels` disparities (the far field) at full resolution.
+    the first FULL_RESOLUTION_LEVELS_FINE disparities (the far field) at full resolution.
     """
     _check_pair(left, right)
     if num_disparities <= 0:
