@@ -156,12 +156,18 @@ class TouchabilitySystem:
         """The same inputs through scikit-fuzzy's ControlSystemSimulation in array mode (reference; slow)."""
         from skfuzzy import control as ctrl
 
-        sim = ctrl.ControlSystemSimulation(self.control_system(reach_cm))
+        cs = self.control_system(reach_cm)
+        present = {a.label for a in cs.antecedents}
+        sim = ctrl.ControlSystemSimulation(cs)
         arrays = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in
                                        (size_cm2, distance_cm, orientation_deg, sv)))
         for name, values in zip(INPUT_ORDER, arrays):
-            sim.input[name] = np.ascontiguousarray(values)
-        sim.compute()
+            if name in present:      # a rule base may not use every input
+                sim.input[name] = np.ascontiguousarray(values)
+        try:
+            sim.compute()
+        except (TypeError, ValueError, KeyError) as error:   # e.g. output terms no rule concludes
+            raise FuzzyInputError(f"scikit-fuzzy produced no output ({type(error).__name__}: {error})")
         if "tindex" not in sim.output:
             raise FuzzyInputError("scikit-fuzzy produced no output (a point fired no rule)")
         return np.asarray(sim.output["tindex"], dtype=np.float64)
@@ -213,12 +219,12 @@ def _check_finite(flat: list[np.ndarray], ids) -> None:
         bad = ~np.isfinite(values)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise FuzzyInputError(f"{_name_targets([i], ids)}: {FIELDS[name]} is {values[i]!r} (must be finite)")
+            raise FuzzyInputError(f"{_name_targets([i], ids)}: {FIELDS[name]} is {float(values[i])!r} (must be finite)")
         if name in ("size", "distance", "sv"):
             neg = values < 0
             if neg.any():
                 i = int(np.flatnonzero(neg)[0])
-                raise FuzzyInputError(f"{_name_targets([i], ids)}: {FIELDS[name]} is {values[i]!r} "
+                raise FuzzyInputError(f"{_name_targets([i], ids)}: {FIELDS[name]} is {float(values[i])!r} "
                                       "(must not be negative)")
 
 

@@ -59,7 +59,7 @@ class _RuleGroup:
     rows_by_consequent: list = None     # (output term, rows of the firing array that conclude it)
 
 
-def _output_triangles(spec: SystemSpec) -> np.ndarray | None:
+def _output_triangles(spec: SystemSpec, on_grid: bool = True) -> np.ndarray | None:
     """(K, 3) triangles (l, p, r) if the output fits the closed form, else None."""
     out = spec.output
     grid = out.grid()
@@ -80,7 +80,7 @@ def _output_triangles(spec: SystemSpec) -> np.ndarray | None:
             return None
         for v in tri:  # vertices on the grid: the sampled, interpolated function is then the triangle itself
             k = (v - lo) / step
-            if abs(k - round(k)) > 1e-9 or not lo <= v <= hi:
+            if (on_grid and abs(k - round(k)) > 1e-9) or not lo <= v <= hi:
                 return None
         tris.append(tri)
     tris = np.array(tris, dtype=np.float64)
@@ -99,7 +99,9 @@ def _output_triangles(spec: SystemSpec) -> np.ndarray | None:
 class VectorisedSystem:
     """The compiled system for one reach: `evaluate(size, distance, orientation, sv) -> (tindex, fired)`."""
 
-    def __init__(self, spec: SystemSpec, threads: int | None = None):
+    def __init__(self, spec: SystemSpec, threads: int | None = None, vertices_on_grid: bool = True):
+        """vertices_on_grid=False accepts output vertices between grid points (the calibration's search, which
+        then evaluates the triangles themselves, within ~1e-3 % of skfuzzy; the shipped file is on the grid)."""
         self.spec = spec
         self.inputs = []
         for var in spec.inputs:
@@ -134,7 +136,7 @@ class VectorisedSystem:
         self.n_out = len(spec.output.terms)
         self.out_grid = spec.output.grid()
         self.out_sampled = spec.output.sampled()
-        self.triangles = _output_triangles(spec)
+        self.triangles = _output_triangles(spec, vertices_on_grid)
         self.threads = threads if threads is not None else min(2, os.cpu_count() or 1)
 
     # ------------------------------------------------------------------------------------------ the stages

@@ -20,6 +20,8 @@ COMMANDS: dict[str, str] = {
     "reconstruct": "reports.commands.reconstruct:Reconstruct",
     "calibrate": "reports.commands.calibrate:Calibrate",
     "render-scenes": "reports.commands.render_scenes:RenderScenes",
+    "score": "reports.commands.score:Score",
+    "fis": "reports.commands.fis:Fis",
 }
 
 

@@ -1,0 +1,125 @@
+"""Property tests of the shipped system (hypothesis; about 12,000 examples in all, vectorised evaluator).
+
+Each monotonicity example evaluates a whole sorted sweep of one input with the others drawn, so one example
+checks many ordered pairs.
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fuzzy import FuzzyInputWarning, TouchabilitySystem
+
+FIS = TouchabilitySystem.default()
+REACHES = st.sampled_from([230.0, 100.0])
+SIZE = st.floats(0.0, 2500.0)
+ORIENT = st.floats(-90.0, 90.0)
+SV = st.floats(0.0, 9999.0)
+SV_INFORMATIVE = st.floats(0.0, 160.0)
+SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# The worst decrease of the index along an input that should never lower it, measured on the shipped design
+# (python -m fuzzy.calibrate prints it). A min-max-centroid system whose rule base is not "smooth" (SMALL and
+# LOW conclude VERYLOW next to cells concluding VERYHIGH) cannot be monotone everywhere (Van Broekhoven & De
+# Baets, IEEE TFS 2009); these bounds keep the defect from growing, and the strict tests below record it.
+MONOTONE_SLACK = {"sv": 6.0, "size": 6.0, "orientation": 7.0}
+
+
+def tindex(size, distance_frac, orientation, sv, reach):
+    return FIS.evaluate(size, np.asarray(distance_frac) * reach, orientation, sv, reach_cm=reach)
+
+
+@settings(max_examples=3000, **SETTINGS)
+@given(size=SIZE, d=st.floats(0.0, 1.0), o=ORIENT, sv=SV, reach=REACHES)
+def test_tindex_within_0_100_and_no_exception(size, d, o, sv, reach):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")           # inside the universes: no warning either
+        t = float(tindex(size, d, o, sv, reach))
+    assert 0.0 <= t <= 100.0
+
+
+@settings(max_examples=1500, **SETTINGS)
+@given(size=st.sampled_from([0.0, 2500.0]) | SIZE, d=st.sampled_from([0.0, 1.0]) | st.floats(0, 1),
+       o=st.sampled_from([-90.0, 0.0, 90.0]) | ORIENT, sv=st.sampled_from([0.0, 9999.0]) | SV, reach=REACHES)
+def test_universe_edges(size, d, o, sv, reach):
+    t = float(tindex(size, d, o, sv, reach))
+    assert 0.0 <= t <= 100.0
+
+
+@settings(max_examples=1000, **SETTINGS)
+@given(size=st.floats(-1e6, 1e6), d=st.floats(0, 3.0), o=st.floats(-360, 360), sv=st.floats(0, 1e6),
+       reach=REACHES)
+def test_anywhere_outside_no_exception_but_warnings(size, d, o, sv, reach):
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always", FuzzyInputWarning)
+        if size < 0:
+            with pytest.raises(ValueError):
+                tindex(size, d, o, sv, reach)
+            return
+        t = float(tindex(size, d, o, sv, reach))
+    assert 0.0 <= t <= 100.0
+    if d > 1.0:
+        assert t == 0.0
+
+
+@settings(max_examples=2000, **SETTINGS)
+@given(size=SIZE, d=st.floats(0.0, 1.0), o=st.floats(0.0, 90.0), sv=SV_INFORMATIVE, reach=REACHES)
+def test_symmetric_in_orientation(size, d, o, sv, reach):
+    a, b = tindex(size, d, [o, -o], sv, reach)
+    assert abs(a - b) <= 1e-9
+
+
+def sweep(name, size, d, o, sv, reach, n=25):
+    values = {"sv": np.linspace(0, 160, n), "size": np.linspace(0, 1200, n), "orientation": np.linspace(0, 90, n)}
+    args = {"size": size, "d": d, "o": o, "sv": sv}
+    key = {"sv": "sv", "size": "size", "orientation": "o"}[name]
+    args[key] = values[name]
+    t = tindex(args["size"], args["d"], args["o"], args["sv"], reach)
+    d_t = np.diff(t)
+    return -d_t if name == "orientation" else d_t
+
+
+@settings(max_examples=1500, **SETTINGS)
+@given(size=SIZE, d=st.floats(0.0, 1.0), o=ORIENT, reach=REACHES)
+def test_sv_never_lowers_it_beyond_the_measured_slack(size, d, o, reach):
+    assert sweep("sv", size, d, o, None, reach).min() >= -MONOTONE_SLACK["sv"]
+
+
+@settings(max_examples=1500, **SETTINGS)
+@given(d=st.floats(0.0, 1.0), o=ORIENT, sv=SV_INFORMATIVE, reach=REACHES)
+def test_size_never_lowers_it_beyond_the_measured_slack(d, o, sv, reach):
+    assert sweep("size", None, d, o, sv, reach).min() >= -MONOTONE_SLACK["size"]
+
+
+@settings(max_examples=1500, **SETTINGS)
+@given(size=SIZE, d=st.floats(0.0, 1.0), sv=SV_INFORMATIVE, reach=REACHES)
+def test_turning_away_never_raises_it_beyond_the_measured_slack(size, d, sv, reach):
+    assert sweep("orientation", size, d, None, sv, reach).min() >= -MONOTONE_SLACK["orientation"]
+
+
+STRICT = pytest.mark.xfail(strict=True, reason="min-max-centroid with a non-smooth rule base is not monotone "
+                                                 "everywhere (see MONOTONE_SLACK); a known, measured defect")
+
+
+@STRICT
+@settings(max_examples=300, **SETTINGS)
+@given(size=SIZE, d=st.floats(0.0, 1.0), o=ORIENT, reach=REACHES)
+def test_strictly_non_decreasing_in_sv(size, d, o, reach):
+    assert sweep("sv", size, d, o, None, reach).min() >= -1e-9
+
+
+@STRICT
+@settings(max_examples=300, **SETTINGS)
+@given(d=st.floats(0.0, 1.0), o=ORIENT, sv=SV_INFORMATIVE, reach=REACHES)
+def test_strictly_non_decreasing_in_size(d, o, sv, reach):
+    assert sweep("size", None, d, o, sv, reach).min() >= -1e-9
+
+
+@STRICT
+@settings(max_examples=300, **SETTINGS)
+@given(size=SIZE, d=st.floats(0.0, 1.0), sv=SV_INFORMATIVE, reach=REACHES)
+def test_strictly_non_increasing_in_abs_orientation(size, d, sv, reach):
+    assert sweep("orientation", size, d, None, sv, reach).min() >= -1e-9
