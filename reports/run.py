@@ -59,9 +59,13 @@ def run_dataset(path: str, out_root: str, settings: dict, progress: Callable[[st
 
 
 def fingerprint(dataset, settings: dict) -> str:
-    """sha256 of the dataset's inputs, the settings that change results and the project's code."""
-    key = {"inputs": dataset.fingerprint(), "settings": {k: settings[k] for k in RESULT_SETTINGS},
-           "code": code_fingerprint()}
+    """sha256 of the dataset's inputs (and truth), the settings that change results and the project's code."""
+    truth = hashlib.sha256()
+    for path in (getattr(dataset, "truth_file", None), dataset.labels):  # the truth matched into results.json
+        if path is not None and Path(path).is_file():
+            truth.update(Path(path).read_bytes())
+    key = {"inputs": dataset.fingerprint(), "truth": truth.hexdigest(),
+           "settings": {k: settings[k] for k in RESULT_SETTINGS}, "code": code_fingerprint()}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
 
