@@ -52,10 +52,8 @@ def sv_colors() -> list:
 
 def workspace_circle() -> tuple[float, float, float]:
     """(centre X cm, centre Y cm, radius cm) of the rigid workspace seen from above, from fuzzy's cylinder."""
-    try:
-        from fuzzy import WorkspaceCylinder
-    except ImportError:  # TODO(issue 2): drop once fuzzy.WorkspaceCylinder lands; MSL: 80 cm wide, 105 cm ahead
-        return 0.0, 105.0, 40.0
+    from fuzzy import WorkspaceCylinder
+
     cylinder = WorkspaceCylinder()
     centre = _cylinder_centre_m(cylinder)
     return 100.0 * centre[0], 100.0 * centre[1], 100.0 * _cylinder_radius_m(cylinder)
@@ -173,18 +171,9 @@ def save_ranked_map(results: Mapping, destination, dpi: int = 110) -> None:
 
 
 def _cylinder_centre_m(cylinder) -> tuple[float, float]:
-    if hasattr(cylinder, "centre_ahead_m"):  # fuzzy.WorkspaceCylinder: centre_right_m (+X), centre_ahead_m (+Y)
-        return float(getattr(cylinder, "centre_right_m", 0.0)), float(cylinder.centre_ahead_m)
-    for name in ("centre_arm_m", "center_arm_m", "centre_m", "center_m", "centre", "center"):
-        if hasattr(cylinder, name):
-            value = np.asarray(getattr(cylinder, name), dtype=float)
-            return float(value[0]), float(value[1])
-    raise AttributeError(f"fuzzy.WorkspaceCylinder has no centre attribute: {cylinder!r}")
+    """fuzzy.WorkspaceCylinder's centre on the ground plane: (centre_right_m (+X), centre_ahead_m (+Y))."""
+    return float(cylinder.centre_right_m), float(cylinder.centre_ahead_m)
 
 
 def _cylinder_radius_m(cylinder) -> float:
-    if hasattr(cylinder, "radius_m"):
-        return float(cylinder.radius_m)
-    if hasattr(cylinder, "diameter_m"):
-        return float(cylinder.diameter_m) / 2
-    raise AttributeError(f"fuzzy.WorkspaceCylinder has no radius_m/diameter_m: {cylinder!r}")
+    return float(cylinder.diameter_m) / 2

@@ -96,10 +96,7 @@ MEMBERSHIP_VARIABLES = ("size", "distance", "orientation", "sv", "tindex")
 def membership_figures(results: Mapping) -> list:
     """The membership functions of the fuzzy system in use (distance scaled to this dataset's reach), one
     figure per variable, drawn by the fuzzy figures' own plotting function (reports/figures_fuzzy.py)."""
-    try:
-        from reports.figures_fuzzy import membership_figure
-    except ImportError:
-        return []
+    from reports.figures_fuzzy import membership_figure
     from reports.run import touchability_system
 
     reach_cm = 100.0 * (results.get("arm_reach_m") or 2.3)
