@@ -79,6 +79,7 @@ def test_sectors_reach_workspace_and_legend():
     assert reach.radius == pytest.approx(230.0) and tuple(reach.center) == (0, 0)
     workspace = artists_with_gid(fig, "rigid-workspace")[0]
     assert (*workspace.center, workspace.radius) == pytest.approx(workspace_circle())
+    assert workspace_circle() == pytest.approx((0.0, 105.0, 40.0))  # MSL: 80 cm wide, 105 cm ahead (the paper)
     legend_text = [t.get_text() for legend in fig.findobj(matplotlib.legend.Legend) for t in legend.get_texts()]
     for label in SV_LABELS:
         assert f"SV {label}" in legend_text
