@@ -19,7 +19,7 @@ class Run:
     rest finish; the exit code is 1 if any failed, 2 for bad options or (with one dataset) a bad dataset.
     """
 
-    datasets: tyro.conf.Positional[tuple[Path, ...]]
+    datasets: Annotated[tuple[Path, ...], tyro.conf.Positional, tyro.conf.arg(metavar="DATASET [DATASET ...]")]
     """Dataset folders (holding dataset.toml), dataset.toml files, or folders to search for datasets."""
     out: Annotated[Path, tyro.conf.arg(aliases=["-o"])]
     """Output folder: one sub-folder per dataset, plus batch.json (and summary.csv/.pdf with --summary)."""
