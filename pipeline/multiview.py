@@ -228,7 +228,7 @@ def disparity_range_from_features(pair: RectifiedPair, margin_px: float = 8.0) -
     disparities = (pts1[:, 0] - pts2[:, 0])[on_row]
     if len(disparities) < 12:
         return None
-    low, high = np.percentile(disparities, [1, 99])
+    low, high = np.percentile(disparities, [2, 98])  # a stray match must not widen the search
     spread = high - low
     low = int(np.floor(low - 0.15 * spread - margin_px))
     count = int(np.ceil(high + 0.15 * spread + margin_px)) - low
@@ -253,8 +253,11 @@ def neighbour_pairs(views: list[View]) -> list[tuple[int, int]]:
 
 
 def _pair_points_world(pair: RectifiedPair, low: int, count: int) -> tuple[np.ndarray, np.ndarray, object]:
+    # Single scale up to 256 levels: a pair's range comes from its matches and is narrow; the coarse
+    # half-resolution search would only add blur at the object's silhouette.
     result = compute_disparity_detailed(pair.left_image, pair.right_image, low, count, fill=False,
-                                        uniqueness=UNIQUENESS, min_texture=MIN_TEXTURE)
+                                        uniqueness=UNIQUENESS, min_texture=MIN_TEXTURE,
+                                        full_resolution_levels=256)
     points = points_from_disparity(result.disparity, pair.intrinsics, pair.baseline)
     valid = np.isfinite(points).all(axis=2)
     # Colour must differ from the black backdrop of a turntable set: keep pixels that show something.

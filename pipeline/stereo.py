@@ -244,8 +244,11 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     # The fine search only reaches min + full_resolution_levels; trust it where the coarse map says the
     # surface lies comfortably inside that range.
     limit = min_disparity + fine_levels - 4
-    use_fine = np.isfinite(fine.disparity) & ((upsampled < limit) | ~np.isfinite(upsampled))
-    use_fine &= fine.disparity < limit
+    # A fine match stands only where the coarse search, which saw the whole range, agrees with it (within
+    # its own precision, 2 px at full scale, plus one): a surface beyond the fine range can still find a
+    # false but left-right consistent minimum inside it.
+    use_fine = np.isfinite(fine.disparity) & (fine.disparity < limit) & (upsampled < limit)
+    use_fine &= np.abs(fine.disparity - upsampled) <= 3.0
     disparity = np.where(use_fine, fine.disparity, upsampled).astype(np.float32)
     confidence = np.where(use_fine, fine.confidence, coarse_conf).astype(np.float32)
     measured = np.where(use_fine, fine.measured, coarse_measured)
