@@ -28,6 +28,10 @@ The recipe (every choice is a keyword of `segment_rocks`):
 6. **Rock base.** Cores grow (geodesically, never across a depth jump) into neighbouring pixels higher than
    max(`low_threshold_m`, 1.5 sigma_z): the low rim of a rock below the core threshold belongs to the rock,
    which matters for its footprint. Holes in a rock mask (pixels without an estimate) are filled.
+   Finally each mask is snapped to the image's colour edges with GrabCut (`refine_with_image`): dense
+   disparity bleeds a rock's depth onto the ground around it (foreground fattening), the image edge does not.
+   A rock's points are the largest 3-D DBSCAN cluster of its mask's points (`main_cluster_only`): mask-edge
+   pixels that took the background's depth lie apart from the rock and would stretch its footprint.
 7. **Shadows.** A shadow is dark ground: in 3-D it lies on the ground, so the height test removes it (test).
 8. **Tiny clusters.** Dropped when smaller than `min_pixels` pixels or `min_size_m` (5 cm) across, measured as
    the longer side of the horizontal bounding box of the rock's points. A note counts what was dropped.
@@ -226,6 +230,61 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
     return model
 
 
+def _refine_with_image(mask: np.ndarray, image: np.ndarray, allowed: np.ndarray, ring: int = 10,
+                       erode: int = 4, iterations: int = 3) -> np.ndarray:
+    """Snap a rock mask to the image's colour edges with GrabCut (cv2.grabCut): the eroded mask is sure rock,
+    the mask probable rock, a `ring`-pixel band around it probable background, beyond that sure background.
+    Dense disparity bleeds a rock's depth a few pixels onto the ground around it (foreground fattening); the
+    image edge does not. The result stays within the band and within `allowed`; if GrabCut keeps under half
+    of the mask (an image without colour contrast), the mask is returned unchanged."""
+    import cv2
+
+    ys, xs = np.nonzero(mask)
+    h, w = mask.shape
+    y0, y1 = max(0, ys.min() - ring - 2), min(h, ys.max() + ring + 3)
+    x0, x1 = max(0, xs.min() - ring - 2), min(w, xs.max() + ring + 3)
+    local = mask[y0:y1, x0:x1].astype(np.uint8)
+    disc = lambda n: cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * n + 1, 2 * n + 1))  # noqa: E731
+    sure = cv2.erode(local, disc(erode))
+    if not sure.any():
+        return mask
+    band = cv2.dilate(local, disc(ring))
+    state = np.full(local.shape, cv2.GC_BGD, np.uint8)
+    state[band > 0] = cv2.GC_PR_BGD
+    state[local > 0] = cv2.GC_PR_FGD
+    state[sure > 0] = cv2.GC_FGD
+    crop = np.ascontiguousarray(image[y0:y1, x0:x1])
+    if crop.ndim == 2:
+        crop = np.repeat(crop[..., None], 3, axis=2)
+    cv2.grabCut(crop, state, None, np.zeros((1, 65)), np.zeros((1, 65)), iterations, cv2.GC_INIT_WITH_MASK)
+    refined = np.zeros_like(mask)
+    refined[y0:y1, x0:x1] = ((state == cv2.GC_FGD) | (state == cv2.GC_PR_FGD)) & (band > 0)
+    refined &= allowed
+    if refined.sum() < 0.5 * mask.sum():
+        return mask
+    return refined
+
+
+def _main_cluster(inside: np.ndarray, points: np.ndarray, fx: float, depth: np.ndarray) -> np.ndarray:
+    """The pixels of `inside` whose 3-D points form the largest DBSCAN cluster (Open3D cluster_dbscan, eps =
+    max(1 cm, 4 pixel footprints at the rock's median range)): pixels on the mask's edge that took the
+    background's depth (or a stray match) lie apart from the rock in 3-D and are dropped from its points."""
+    import open3d as o3d
+
+    index = np.flatnonzero(inside.ravel())
+    if len(index) < 10:
+        return inside
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.reshape(-1, 3)[index]))
+    eps = max(0.01, 4 * float(np.median(depth.ravel()[index])) / fx)
+    labels = np.asarray(cloud.cluster_dbscan(eps=eps, min_points=4))
+    if labels.max() < 0:
+        return inside
+    biggest = np.bincount(labels[labels >= 0]).argmax()
+    kept = np.zeros(inside.size, dtype=bool)
+    kept[index[labels == biggest]] = True
+    return kept.reshape(inside.shape)
+
+
 def _grow(labels: np.ndarray, allowed: np.ndarray, cut_right: np.ndarray, cut_down: np.ndarray,
           iterations: int) -> np.ndarray:
     """Geodesic growth of labelled regions into `allowed` unlabelled pixels, never across a cut edge."""
@@ -318,6 +377,8 @@ def segment_rocks(
     min_height_ratio: float = 0.12,
     grow_px: int = 25,
     ignore_outside_right: bool = True,
+    refine_with_image: bool = True,
+    main_cluster_only: bool = True,
     seed: int = 0,
 ) -> Segmentation:
     """Find the ground and every rock standing on it (see the module docstring for each step and keyword)."""
@@ -422,7 +483,11 @@ def segment_rocks(
         filled = binary_fill_holes(crop) & ((labels[box] == 0) | crop)
         mask = np.zeros((h, w), dtype=bool)
         mask[box] = filled
+        if refine_with_image:
+            mask = _refine_with_image(mask, rec.left, (labels == 0) | (labels == k))
         inside = mask & valid
+        if main_cluster_only:
+            inside = _main_cluster(inside, points, rec.intrinsics.fx, depth)
         rock_points = points[inside]
         if mask.sum() < min_pixels or len(rock_points) < 3:
             dropped_small += 1

@@ -6,7 +6,8 @@ length x width, the paper's "bounding area"), its height, and its volume centroi
 
 A single stereo camera sees only the front and the top of a rock. Projecting the visible points onto the ground
 gives a footprint that is short along the viewing direction (the back flank is hidden), and the mean of the
-visible surface points sits too high and too close to the camera. `cloud_size` corrects both:
+visible surface points sits too high and too close to the camera. `cloud_size` completes the hidden side
+for the centroid (and, on request, for the footprint):
 
 1. **Hidden side by symmetry, carved by free space.** The points are cut into slices along the (horizontal)
    viewing direction. In each slice the rock is taken as symmetric about its highest point (its ridge; for an
@@ -16,10 +17,14 @@ visible surface points sits too high and too close to the camera. `cloud_size` c
    given (`seen_through_test`, from the dense depth map), every reflected point whose foot on the ground the
    camera actually sees is dropped: the rock cannot stand where the camera sees the ground behind it.
    Without a camera position (`camera_arm_m=None`) nothing is completed.
-2. **Footprint.** `cv2.minAreaRect` of all (visible + completed) points projected on the local ground plane
-   (the ground model's tangent plane under the rock). Each point is a pixel centre, so the outline lies half a
-   pixel further out on every side: both sides grow by `pixel_size_m` (the pixel's footprint at the rock's
-   range, z / f; 0 to skip).
+2. **Footprint.** `cv2.minAreaRect` of the visible points projected on the local ground plane (the ground
+   model's tangent plane under the rock). Each point is a pixel centre, so the outline lies half a pixel further
+   out on every side: both sides grow by `pixel_size_m` (the pixel's footprint at the rock's range, z / f).
+   The completed hidden side of step 1 is NOT used for the footprint by default (`complete_footprint=False`),
+   a choice made on measurement: on the shipped rendered scenes (exact disparity, 30 rocks >= 400 px) the
+   visible points give a footprint-area |error| median of 8 % (signed -6 %, p90 21 %) while the completed one
+   gives 15 % (signed +15 %, p90 46 %): the rendered rocks are tilted and clipped, their ridge is seldom over
+   their centre, and the reflection overshoots. The completion does halve the centroid's error (step 4).
 3. **Height** = 99th percentile of the height above the local ground (robust to a stray point).
 4. **Centroid** = volume centroid of the exposed solid, taken as a height field: the points are binned on a
    ground grid (cell ~ 1/50 of the rock, >= 3 mm), each cell holds the highest point over it, holes inside the
@@ -95,12 +100,13 @@ def seen_through_test(points_camera: np.ndarray, T_arm_from_camera: np.ndarray, 
 
 
 def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_hidden: bool = True,
-               pixel_size_m: float = 0.0, seen_through=None) -> CloudSize:
+               pixel_size_m: float = 0.0, seen_through=None, complete_footprint: bool = False) -> CloudSize:
     """Size one rock from its points (N, 3) in the ground model's frame; see the module docstring.
 
     camera_arm_m: the left camera's centre (arm frame), which tells which side is hidden; None: no completion.
     pixel_size_m: a pixel's footprint at the rock's range (z / f), added to both sides (0: none).
     seen_through: optional free-space test (see `seen_through_test`) that carves the completed side.
+    complete_footprint: let the completed side widen the footprint too (default: the centroid only).
     """
     import cv2
     from scipy.ndimage import binary_fill_holes, distance_transform_edt
@@ -135,7 +141,9 @@ def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_h
             ab, h = np.r_[ab, hidden_ab], np.r_[h, hidden_h]
             completed = True
 
-    outline_points = ab
+    # The footprint uses the completed side only when asked: on the rendered rocks (tilted, irregular) the
+    # symmetric completion overshoots more than the visible points fall short (module docstring).
+    outline_points = ab if complete_footprint else ab[:n_visible]
     rect = cv2.minAreaRect(outline_points.astype(np.float32))
     sides = sorted(rect[1], reverse=True)
     # The points are pixel centres: the outermost ones lie half a pixel inside the outline on each side.

@@ -32,7 +32,8 @@ def test_finds_each_rock_once_with_its_mask(three):
     for rock in seg.rocks:
         k = best_label(rock.mask, labels)
         assert iou(rock.mask, labels == k) > 0.85
-        assert len(rock.points_arm) == np.isfinite(rec.points_camera[rock.mask]).all(axis=1).sum()
+        with_depth = np.isfinite(rec.points_camera[rock.mask]).all(axis=1).sum()
+        assert 0.98 * with_depth <= len(rock.points_arm) <= with_depth  # the main 3-D cluster of the mask
         assert rock.colors.shape == rock.points_arm.shape and 0 <= rock.colors.min() <= rock.colors.max() <= 1
         assert not rock.touches_border
 

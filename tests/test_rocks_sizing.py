@@ -45,6 +45,8 @@ def _truth_for(rock, labels, truth):
 
 
 def test_completing_the_hidden_side_fixes_the_short_footprint_and_the_centroid(scene):
+    """On ellipsoids (where the ridge symmetry is exact) the completed footprint is right; the default footprint
+    (visible points only) is a lower bound; the completed centroid beats the visible points' mean."""
     rec, truth, labels, seg = scene
     camera = rec.T_arm_from_camera[:3, 3]
     free = seen_through_test(rec.points_camera, rec.T_arm_from_camera, rec.intrinsics)
@@ -53,12 +55,15 @@ def test_completing_the_hidden_side_fixes_the_short_footprint_and_the_centroid(s
         pixel = float(np.median(rec.points_camera[..., 2][rock.mask])) / rec.intrinsics.fx
         raw = cloud_size(rock.points_arm, seg.ground, complete_hidden=False, pixel_size_m=pixel)
         done = cloud_size(rock.points_arm, seg.ground, camera_arm_m=camera, pixel_size_m=pixel, seen_through=free)
-        raw_error = abs(raw.footprint_area_m2 / t["footprint_area_m2"] - 1)
-        error = abs(done.footprint_area_m2 / t["footprint_area_m2"] - 1)
-        assert done.completed and error < 0.08 and error < raw_error
+        full = cloud_size(rock.points_arm, seg.ground, camera_arm_m=camera, pixel_size_m=pixel, seen_through=free,
+                          complete_footprint=True)
+        full_error = full.footprint_area_m2 / t["footprint_area_m2"] - 1
+        assert done.completed and done.footprint_area_m2 == pytest.approx(raw.footprint_area_m2)
+        assert -0.35 < raw.footprint_area_m2 / t["footprint_area_m2"] - 1 < 0.02
+        assert abs(full_error) < 0.08
         assert np.linalg.norm(done.centroid_arm_m - t["centroid_arm_m"]) < 0.01
         assert np.linalg.norm(done.centroid_arm_m - t["centroid_arm_m"]) < np.linalg.norm(
-            rock.points_arm.mean(axis=0) - t["centroid_arm_m"])  # better than the visible points' mean
+            raw.centroid_arm_m - t["centroid_arm_m"])  # better than without completion
         assert done.height_m == pytest.approx(t["height_m"], abs=0.004)
 
 

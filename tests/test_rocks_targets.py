@@ -33,7 +33,8 @@ def test_each_rock_gets_both_sizes_its_geometry_and_sv(measured):
         c = t["centroid_arm_m"]
         assert target.distance_cm == pytest.approx(100 * np.linalg.norm(c), abs=1.5)
         assert target.orientation_deg == pytest.approx(np.degrees(np.arctan2(c[0], c[1])), abs=1.0)
-        assert target.size_cloud_cm2 == pytest.approx(1e4 * t["footprint_area_m2"], rel=0.1)
+        # visible-points footprint: a lower bound on these ellipsoids, whose back third is hidden
+        assert 0.65 < target.size_cloud_cm2 / (1e4 * t["footprint_area_m2"]) < 1.02
         assert np.isfinite(target.size_five_point_cm2) and target.size_five_point_cm2 > 0
         assert target.height_cm == pytest.approx(100 * t["height_m"], abs=0.5)
         assert target.length_cm >= target.width_cm > 0
