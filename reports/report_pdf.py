@@ -7,6 +7,7 @@ dataset's reach); (5) settings, notes and versions.
 """
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -94,13 +95,39 @@ MEMBERSHIP_VARIABLES = ("size", "distance", "orientation", "sv", "tindex")
 
 
 def membership_figures(results: Mapping) -> list:
-    """The membership functions of the fuzzy system in use (distance scaled to this dataset's reach), one
-    figure per variable, drawn by the fuzzy figures' own plotting function (reports/figures_fuzzy.py)."""
+    """The membership functions of the fuzzy system in use (distance scaled to this dataset's reach), as one
+    page: each variable drawn by the fuzzy figures' own plotting function (reports/figures_fuzzy.py)."""
+    from matplotlib.figure import Figure
+
+    reach_cm = 100.0 * (results.get("arm_reach_m") or 2.3)
+    fig = Figure(figsize=(11, 8.5), layout="constrained")
+    fig.suptitle(f"Membership functions of the fuzzy system (distance for a reach of {reach_cm:g} cm)", fontsize=12)
+    axes = fig.subplots(3, 2).ravel()
+    for ax, (variable, pixels) in zip(axes, _membership_pixels(reach_cm)):
+        ax.imshow(pixels, interpolation="antialiased")
+        ax.set_axis_off()
+        ax.set_gid(f"membership-{variable}")
+    for ax in axes[len(MEMBERSHIP_VARIABLES):]:
+        ax.set_axis_off()
+    return [fig]
+
+
+@functools.cache
+def _membership_pixels(reach_cm: float) -> tuple:
+    """Each variable's plot rendered once per process and reach (vector pages cost a second per report)."""
+    import matplotlib.pyplot as plt
+
     from reports.figures_fuzzy import membership_figure
     from reports.run import touchability_system
 
-    reach_cm = 100.0 * (results.get("arm_reach_m") or 2.3)
-    return [membership_figure(touchability_system(), variable, reach_cm=reach_cm) for variable in MEMBERSHIP_VARIABLES]
+    rendered = []
+    for variable in MEMBERSHIP_VARIABLES:
+        figure = membership_figure(touchability_system(), variable, reach_cm=reach_cm)
+        figure.set_dpi(130)
+        figure.canvas.draw()
+        rendered.append((variable, np.asarray(figure.canvas.buffer_rgba()).copy()))
+        plt.close(figure)
+    return tuple(rendered)
 
 
 def write_report(destination, results: Mapping, image: np.ndarray | None, overlays: Sequence[Mapping],

@@ -160,12 +160,12 @@ def test_report_pdf_has_every_page(tmp_path):
     assert membership_pages == ["table1"]
 
 
-def test_membership_pages_come_from_the_fuzzy_figures(tmp_path):
-    from reports.report_pdf import MEMBERSHIP_VARIABLES, membership_figures
+def test_membership_page_shows_every_variable_from_the_fuzzy_figures(tmp_path):
+    from reports.report_pdf import MEMBERSHIP_VARIABLES, _membership_pixels, membership_figures
 
-    figures = membership_figures({"arm_reach_m": 1.0})
-    assert len(figures) == len(MEMBERSHIP_VARIABLES)
-    titles = [fig.axes[0].get_title() for fig in figures]
-    assert "reach 100 cm" in titles[1]
-    for fig in figures:
-        plt.close(fig)
+    [page] = membership_figures({"arm_reach_m": 1.0})
+    panels = [ax.get_gid() for ax in page.axes if ax.get_gid()]
+    assert panels == [f"membership-{v}" for v in MEMBERSHIP_VARIABLES]
+    assert "reach of 100 cm" in page.get_suptitle()
+    pixels = dict(_membership_pixels(100.0))
+    assert all(image.ndim == 3 and image.shape[2] == 4 and image.std() > 0 for image in pixels.values())
