@@ -12,16 +12,22 @@ Points (pixel centres of the left image, u right, v down):
   (computed as a cross product of homogeneous lines: it is the rectangle's centre).
 
 Matching: each point is matched along its epipolar line (the same row of the rectified right image) by zero-mean
-normalised cross-correlation (`cv2.matchTemplate`, TM_CCOEFF_NORMED) of a `window` x `window` patch over the
-disparity search range, with sub-pixel refinement by a parabola through the peak and its two neighbours. A match
-whose peak is below `min_score`, at the edge of the range, or on a textureless patch is NaN.
+normalised cross-correlation (`cv2.matchTemplate`, TM_CCOEFF_NORMED) of a `window` x `window` (9 x 9) patch,
+both images smoothed by a Gaussian of `blur_sigma` = 1 px first (fine texture decorrelates at sub-pixel
+offsets), with sub-pixel refinement by a parabola through the peak and its two neighbours. A match is NaN when
+its peak is below `min_score` (0.8), at the edge of the range, on a textureless patch, or when the right patch
+does not match back to the same left pixel within 1 px (left-right check: it rejects matches into a strip the
+right camera cannot see). C0 is matched first over the whole search range (`search_range`: the dense stereo's
+range for this pair, from the cameras alone); P1..P4 are then searched within +-35 % of C0's disparity
+(`rock_depth_fraction`; a rock is much shallower than its range), which is faster and less ambiguous.
+Exactly five points are matched per rock (one `match_along_epipolar` call each).
 
 P1..P4 lie on the silhouette, so a window centred there straddles the background, whose disparity differs. Each
-of them is therefore matched at an *inset* pixel, moved from P_i towards C0 by max(window//2 + 1 pixels,
-`inset_fraction` (15 %) of the way) -- at most 40 % of the way, and stepped back towards P_i until it lies
-inside the mask. The fraction matters on the left and right flanks: the right camera sees the left flank
-foreshortened or not at all, so a point near the silhouette has no true match there); the disparity found there is assigned to
-P_i itself, which is then triangulated. C0 is matched where it is.
+of them is therefore matched at an *inset* pixel, moved from P_i towards C0 by max(window//2 + 1 pixels, a
+fraction of the way: `inset_fraction` = 20 % for P1, P2, P4 and 40 % for P3), at most 40 % of the way, and
+stepped back towards P_i until it lies inside the mask. P3 goes deeper because the right camera (to the right
+of the left one) sees a rock's left flank foreshortened or not at all. The disparity found at the inset pixel is
+assigned to P_i itself, which is then triangulated. C0 is matched where it is.
 
 Triangulation (rectified pinhole): z = fx B / (d + doffs), x = (u - cx) z / fx, y = (v - cy) z / fy.
 

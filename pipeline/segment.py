@@ -12,19 +12,19 @@ The recipe (every choice is a keyword of `segment_rocks`):
    (3 sigma_z > `max_height_threshold_m`, with sigma_z = z^2 sigma_d / (f B), sigma_d = `disparity_noise_px`).
 3. **Ground.** A RANSAC plane (Open3D `segment_plane`, fixed seed) on the remaining points, oriented up. With
    an arm frame, a dominant plane tilted more than 30 deg from +Z is not the ground (a rock or a wall filling
-   the view): nothing is segmented and a note says so. Then a
-   local refinement for undulating terrain: a polynomial height surface of degree `ground_degree` over the
-   plane plus a grid of local median heights (`ground_cell_m` = 15 cm cells, bilinear; cells without ground take their
-   nearest neighbour's), fitted by iterative trimming, loose (5 cm) to tight: in the end only points at most
-   half the height threshold above the current surface count (rocks stand above the ground, so the fit is
-   asymmetric). `GroundModel.height` is the height above that local surface.
-4. **Above-ground cores.** Pixels higher than the threshold max(`height_threshold_m`, 3 sigma_z(z)) are rock
+   the view): nothing is segmented and a note says so. Then a local refinement for undulating terrain: a
+   polynomial height surface of degree `ground_degree` over the plane plus a grid of local median heights
+   (`ground_cell_m` = 15 cm cells, bilinear; cells without ground take their nearest neighbour's), fitted by
+   iterative trimming, loose (5 cm) to tight: in the end only points at most half the height threshold above
+   the current surface count (rocks stand above the ground, so the fit is asymmetric).
+   `GroundModel.height` is the height above that local surface.
+4. **Above-ground cores.** Pixels higher than max(`height_threshold_m` = 1.5 cm, 3 sigma_z(z)) are rock
    cores. Connectivity between 4-neighbours is cut where the depth jumps (more than max(`jump_m`,
    `jump_relative` z, 4 sigma_z)): a rock in front of another one separates from it along its silhouette.
 5. **Touching rocks.** Each core component is swept upwards in 1 cm height levels; if at some level it falls
    apart into two or more parts, each of at least `min_pixels` pixels and standing at least `prominence_m`
-   above that level, the parts are seeds and the component is split between them by geodesic growth (a
-   watershed on height), recursively.
+   above that level, the parts are seeds and the rest of the component goes to its nearest seed (a watershed
+   on height, approximated), recursively.
 6. **Rock base.** Cores grow (geodesically, never across a depth jump) into neighbouring pixels higher than
    max(`low_threshold_m`, 1.5 sigma_z): the low rim of a rock below the core threshold belongs to the rock,
    which matters for its footprint. Holes in a rock mask (pixels without an estimate) are filled.
@@ -35,9 +35,10 @@ The recipe (every choice is a keyword of `segment_rocks`):
 7. **Shadows.** A shadow is dark ground: in 3-D it lies on the ground, so the height test removes it (test).
 8. **Tiny clusters.** Dropped when smaller than `min_pixels` pixels or `min_size_m` (5 cm) across, measured as
    the longer side of the horizontal bounding box of the rock's points. A note counts what was dropped.
-   Also dropped: low, wide regions, whose height is under `min_height_ratio` of their horizontal extent (default 0.12):
-   a terrain swell the ground model did not follow (typically at the image's edges), not a rock (loose rocks
-   stand at least ~1/5 as tall as they are wide).
+   Also dropped: low, wide regions, whose height is under `min_height_ratio` (0.12) of their horizontal
+   extent: a terrain swell the ground model did not follow (typically at the image's edges), not a rock (loose
+   rocks stand at least ~1/5 as tall as they are wide). This is judged on each above-ground region before the
+   touching-rock split, so a swell cannot be cut into rock-shaped pieces.
 9. **Image border.** A rock whose mask touches the image border is kept and flagged `touches_border`: its size
    and centroid are then lower bounds / biased, and the report says so.
 10. **Ids** are 1..n in raster order of each mask's first pixel (top to bottom, then left to right).
@@ -349,7 +350,12 @@ def _split_by_height(region: np.ndarray, heights: np.ndarray, cut_right, cut_dow
             labels = np.zeros(region.shape, dtype=np.int32)
             for k, part in enumerate(seeds, start=1):
                 labels[part] = k
-            labels = _grow(labels, region, cut_right, cut_down, iterations=10 * max(region.shape))
+            # every other pixel of the region goes to its nearest seed (a fast stand-in for geodesic growth
+            # within one connected region)
+            from scipy.ndimage import distance_transform_edt
+
+            _, (ni, nj) = distance_transform_edt(labels == 0, return_indices=True)
+            labels = np.where(region, labels[ni, nj], 0)
             pieces = []
             for k in range(1, len(seeds) + 1):
                 pieces += _split_by_height(labels == k, heights, cut_right, cut_down, level, min_pixels,

@@ -76,7 +76,8 @@ def _mirror_about_ridge(ab: np.ndarray, view: np.ndarray, h: np.ndarray, slices:
     return (mirrored_s[:, None] * view + t[near][:, None] * across), h[near]
 
 
-def seen_through_test(points_camera: np.ndarray, T_arm_from_camera: np.ndarray, intrinsics, tolerance_m: float = 0.01):
+def seen_through_test(points_camera: np.ndarray, T_arm_from_camera: np.ndarray, intrinsics,
+                      tolerance_m: float = 0.01):
     """A callable for `cloud_size(seen_through=...)`: for arm-frame points (N, 3), True where the left camera
     sees past the point (its pixel's measured depth is more than `tolerance_m` beyond it), i.e. the point is in
     free space. Points outside the image, behind the camera or on pixels without depth are not free (unknown)."""
