@@ -257,6 +257,7 @@ def _refine_with_image(mask: np.ndarray, image: np.ndarray, allowed: np.ndarray,
     crop = np.ascontiguousarray(image[y0:y1, x0:x1])
     if crop.ndim == 2:
         crop = np.repeat(crop[..., None], 3, axis=2)
+    cv2.setRNGSeed(0)  # GrabCut seeds its colour models with k-means on OpenCV's global RNG: fix it
     cv2.grabCut(crop, state, None, np.zeros((1, 65)), np.zeros((1, 65)), iterations, cv2.GC_INIT_WITH_MASK)
     refined = np.zeros_like(mask)
     refined[y0:y1, x0:x1] = ((state == cv2.GC_FGD) | (state == cv2.GC_PR_FGD)) & (band > 0)

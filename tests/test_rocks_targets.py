@@ -73,3 +73,11 @@ def test_one_rock_filling_the_view_gives_valid_output_and_a_note():
     assert list(targets) == []
     assert any("filling the view" in note for note in targets.notes)
     assert any("no ground in view" in note for note in targets.notes)
+
+
+def test_the_same_scene_gives_the_same_targets_twice():
+    rec, _, _ = build(three_rocks())
+    runs = [measure_targets(rec, segment_rocks(rec, disparity_noise_px=0)) for _ in range(2)]
+    for a, b in zip(*runs):
+        assert (a.mask == b.mask).all() and a.size_cloud_cm2 == b.size_cloud_cm2
+        assert a.size_five_point_cm2 == b.size_five_point_cm2 and (a.centroid_arm_m == b.centroid_arm_m).all()
