@@ -110,7 +110,12 @@ def _run_loaded(dataset, out_dir: Path, settings: dict, stage: "_Stages") -> dic
     from pipeline.reconstruct import reconstruct
     from pipeline.segment import segment_rocks
 
-    o3d.utility.random.seed(0)  # RANSAC plane fits: the same inputs give the same rocks
+    import cv2
+
+    # Fixed seeds: Open3D's RANSAC plane fits, and OpenCV's global RNG, which cv2.grabCut's k-means start
+    # draws from (the segmentation snaps masks with GrabCut): unseeded, two runs differ by a few pixels.
+    o3d.utility.random.seed(0)
+    cv2.setRNGSeed(0)
     stage("reconstruct")
     reconstruction = reconstruct(dataset)
     stage("segment")
