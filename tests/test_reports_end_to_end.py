@@ -6,7 +6,9 @@ bench-stereo-a (`make datasets`; rendered here from datasets/scenes.toml if it i
 """
 from __future__ import annotations
 
+import fcntl
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -34,16 +36,26 @@ def scene(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def batch(scene, tmp_path_factory):
-    """One batch: the rendered scene and a copy of it whose left image is corrupt, with --summary."""
-    data = tmp_path_factory.mktemp("data")
-    corrupt = data / "corrupt-scene"
-    shutil.copytree(scene, corrupt)
-    toml = corrupt / "dataset.toml"
-    toml.write_text(toml.read_text().replace(f'name = "{SCENE}"', 'name = "corrupt-scene"'))
-    (corrupt / "left.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00" * 64)  # a PNG header and nothing else
-    out = tmp_path_factory.mktemp("out")
-    code = main(["run", str(scene), str(NO_ARM), str(corrupt), "--out", str(out), "--summary", "--no-progress"])
-    return {"code": code, "out": out, "scene": scene, "corrupt": corrupt}
+    """One batch: the rendered scene, a real pair without [arm], and a copy of the scene whose left image is
+    corrupt, with --summary. Run once per test session: under pytest-xdist the workers share it (a file lock
+    in the session's temporary folder), since each full run costs seconds. Tests must not change it."""
+    shared = os.environ.get("PYTEST_XDIST_WORKER") is not None
+    root = tmp_path_factory.getbasetemp().parent if shared else tmp_path_factory.mktemp("e2e")
+    with open(root / "reports-e2e.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        data, out, done = root / "reports-e2e-data", root / "reports-e2e-out", root / "reports-e2e-done.json"
+        if not done.exists():
+            shutil.rmtree(data, ignore_errors=True)
+            shutil.rmtree(out, ignore_errors=True)
+            corrupt = data / "corrupt-scene"
+            shutil.copytree(scene, corrupt)
+            toml = corrupt / "dataset.toml"
+            toml.write_text(toml.read_text().replace(f'name = "{SCENE}"', 'name = "corrupt-scene"'))
+            (corrupt / "left.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00" * 64)  # a PNG header, nothing else
+            code = main(["run", str(scene), str(NO_ARM), str(corrupt), "--out", str(out), "--summary",
+                         "--no-progress"])
+            done.write_text(json.dumps({"code": code}))
+    return {"code": json.loads(done.read_text())["code"], "out": out, "scene": scene, "corrupt": data / "corrupt-scene"}
 
 
 def test_batch_with_a_corrupt_dataset_finishes_the_others_and_fails(batch):
@@ -86,9 +98,12 @@ def test_run_writes_every_output_with_a_valid_schema(batch):
     assert not list(folder.rglob(".*.tmp*"))  # no temporary file left behind
 
 
-def test_second_run_is_identical_and_an_unchanged_dataset_is_skipped(batch, capsys):
-    out, scene = batch["out"], batch["scene"]
+def test_second_run_is_identical_and_an_unchanged_dataset_is_skipped(batch, tmp_path, capsys):
+    out, scene = tmp_path / "out", batch["scene"]
+    shutil.copytree(batch["out"] / SCENE, out / SCENE)  # the shared batch stays as it was
     first = (out / SCENE / "results.json").read_bytes()
+    assert main(["run", str(scene), "--out", str(out), "--no-progress"]) == 0
+    assert "skipped" in capsys.readouterr().out  # inputs, settings and code unchanged since the batch
     assert main(["run", str(scene), "--out", str(out), "--force", "--no-progress"]) == 0
     assert "done" in capsys.readouterr().out
     assert (out / SCENE / "results.json").read_bytes() == first  # recomputed from scratch, byte-identical
