@@ -143,6 +143,21 @@ def test_a_dataset_without_arm_is_segmented_but_not_scored(batch):
         assert (folder / name).is_file()
 
 
+def test_dask_local_cluster_gives_the_serial_results_on_a_small_real_pair(batch, tmp_path):
+    from distributed import LocalCluster
+
+    from reports.batch import run_batch
+    from reports.run import run_dataset
+
+    settings = {"threshold": 80.0, "default_sv": 0.0, "sizing": "cloud", "force": True}
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        [outcome] = run_batch([NO_ARM], tmp_path, run_dataset, settings, scheduler=cluster.scheduler_address,
+                              progress=False)
+    assert outcome.status == "done"
+    name = "middlebury2014_Q-ArtL"
+    assert (tmp_path / name / "results.json").read_bytes() == (batch["out"] / name / "results.json").read_bytes()
+
+
 @pytest.mark.slow
 def test_dask_and_process_workers_give_the_serial_results(batch, tmp_path):
     from distributed import LocalCluster
