@@ -6,7 +6,7 @@ For each RockSegment (ids kept from `segment_rocks`: 1..n in raster order of eac
 - the centroid used for distance and orientation is the point-cloud one (the volume centroid of the exposed
   rock); the five-point centroid (triangulated C0) is kept beside it for the comparison study;
 - SV from the [[science]] pixels (`pipeline.science`), others `default_sv`;
-- the rigid-workspace flag from the fuzzy package's cylinder.
+- the rigid-workspace flag from the fuzzy package's cylinder, standing on the ground found under its axis.
 
 Nothing here raises for a scene's content: no rocks, a rock filling the view, rocks out of reach, a science
 pixel on the ground, a failed five-point match all give valid output and a note (on the Target, or on the
@@ -69,6 +69,28 @@ def _dataset_pixel(rec: Reconstruction, uv_left: np.ndarray) -> tuple[float, flo
     return float(p[0] / p[2]), float(p[1] / p[2])
 
 
+def _cylinder_on_the_ground(segmentation: Segmentation):
+    """The fuzzy package's MSL cylinder (80 cm wide, 100 cm high, 105 cm ahead) standing on the ground the
+    segmentation found under its axis, not at a fixed height below the shoulder: the rule is meant for a rover
+    on flat terrain, and the arm's height above the ground differs between rigs."""
+    from fuzzy import WorkspaceCylinder
+
+    default = WorkspaceCylinder()
+    if getattr(segmentation.ground, "tilted", False):
+        return default
+    axis = np.array([default.centre_right_m, default.centre_ahead_m, 0.0])
+    ground = segmentation.ground
+    # the ground's height along +Z at the axis: solve height(axis + z e_z) = 0 (one Newton step is exact for a
+    # plane; two cover the gentle local correction)
+    z = 0.0
+    for _ in range(2):
+        point = axis + [0.0, 0.0, z]
+        slope = float(ground.local_normal(point)[2]) or 1.0
+        z -= float(ground.height(point)[0]) / slope
+    return WorkspaceCylinder(centre_ahead_m=default.centre_ahead_m, centre_right_m=default.centre_right_m,
+                             diameter_m=default.diameter_m, height_m=default.height_m, base_z_m=z)
+
+
 def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv: float = 0.0) -> TargetList:
     """One Target per segmented rock (see the module docstring); `.notes` on the result for the scene."""
     notes = list(segmentation.notes)
@@ -90,6 +112,7 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
     camera_arm = rec.T_arm_from_camera[:3, 3] if has_arm else None
     reach_cm = 100 * rec.dataset.arm.reach_m if (has_arm and rec.dataset.arm is not None) else None
     seen_through = seen_through_test(rec.points_camera, rec.T_arm_from_camera, rec.intrinsics) if has_arm else None
+    cylinder = _cylinder_on_the_ground(segmentation) if has_arm else None
 
     targets = TargetList()
     for rock in rocks:
@@ -109,7 +132,7 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
         if has_arm:
             centroid = cloud.centroid_arm_m
             dist, orient = distance_cm(centroid), orientation_deg(centroid)
-            rigid = bool(in_rigid_workspace(centroid))
+            rigid = bool(in_rigid_workspace(centroid, cylinder=cylinder))
         else:
             centroid = np.full(3, np.nan)
             dist = orient = float("nan")

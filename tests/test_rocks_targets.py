@@ -81,3 +81,14 @@ def test_the_same_scene_gives_the_same_targets_twice():
     for a, b in zip(*runs):
         assert (a.mask == b.mask).all() and a.size_cloud_cm2 == b.size_cloud_cm2
         assert a.size_five_point_cm2 == b.size_five_point_cm2 and (a.centroid_arm_m == b.centroid_arm_m).all()
+
+
+def test_the_rigid_cylinder_stands_on_the_ground_found(measured):
+    from pipeline.targets import _cylinder_on_the_ground
+
+    rec, _, labels, targets = measured
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert _cylinder_on_the_ground(seg).base_z_m == pytest.approx(-0.6, abs=0.003)  # GROUND_Z of the scene
+    inside = {int(np.bincount(labels[t.mask]).argmax()): t.in_rigid_workspace for t in targets}
+    # axis 105 cm ahead, radius 40 cm: rocks 1 (35 cm off the axis) and 2 (21 cm) in, rock 3 (45 cm) out
+    assert inside == {1: True, 2: True, 3: False}
