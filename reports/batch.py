@@ -13,6 +13,7 @@ order the workers finish in, and the job itself decides everything it writes, so
 from __future__ import annotations
 
 import concurrent.futures
+import concurrent.futures.process
 import contextlib
 import multiprocessing
 import os
@@ -104,27 +105,43 @@ def run_batch(paths: Sequence[str | Path], out_root: str | Path, job: Job, setti
 
 
 def _run_processes(paths, out_root, job, settings, workers, display) -> dict:
+    """A pool of `workers` processes. A process that dies (killed, out of memory, a crash in native code)
+    breaks the whole pool; the datasets it took down with it are then run again, each alone in a fresh
+    process, so only the one that really kills its process is recorded as failed."""
     # spawn, not fork: the parent may hold threads (tqdm's monitor, OpenCV's pool), which fork does not copy.
     context = multiprocessing.get_context("spawn")
-    results = {}
+    results: dict[str, dict] = {}
     with contextlib.ExitStack() as stack:
         events = None
         if display.enabled:
             manager = stack.enter_context(context.Manager())
             events = manager.Queue()
             stack.enter_context(display.listening(events))
-        threads = max(1, (os.cpu_count() or 1) // workers)
-        pool = stack.enter_context(concurrent.futures.ProcessPoolExecutor(
-            max_workers=workers, mp_context=context, initializer=_limit_threads, initargs=(threads,)))
+        lost = _run_pool(paths, out_root, job, settings, workers, context, events, results, display)
+        for path in lost:  # isolation: one process per dataset
+            if _run_pool([path], out_root, job, settings, 1, context, events, results, display):
+                results[path] = Outcome(path, Path(path).name, "failed",
+                                        "its worker process died (killed, out of memory or crashed)").to_dict()
+                display.finished(results[path])
+    return results
+
+
+def _run_pool(paths, out_root, job, settings, workers, context, events, results, display) -> list[str]:
+    """Run `paths` on a fresh pool, filling `results`; return the paths lost to a broken pool."""
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    lost = []
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_limit_threads,
+                                                initargs=(threads,)) as pool:
         futures = {pool.submit(guarded, job, path, out_root, settings, events): path for path in paths}
         for future in concurrent.futures.as_completed(futures):
             path = futures[future]
             try:
                 results[path] = future.result()
-            except Exception as error:  # the worker process itself died (killed, out of memory)
-                results[path] = Outcome(path, Path(path).name, "failed", f"worker died: {error!r}").to_dict()
+            except concurrent.futures.process.BrokenProcessPool:
+                lost.append(path)
+                continue
             display.finished(results[path])
-    return results
+    return [p for p in paths if p in lost]
 
 
 def _limit_threads(threads: int) -> None:

@@ -45,6 +45,16 @@ def image_statistics_job(path: str, out_root: str, settings: dict, progress) -> 
     return {"name": dataset.name, "status": "done"}
 
 
+def crashing_job(path: str, out_root: str, settings: dict, progress) -> dict:
+    """The stand-in job, except that dataset "scene1" kills its process (as a native crash or the OOM killer
+    would): no exception, no clean-up."""
+    import os
+
+    if Path(path).name == "scene1":
+        os._exit(137)
+    return image_statistics_job(path, out_root, settings, progress)
+
+
 def make_dataset(root: Path, name: str, seed: int) -> Path:
     folder = root / name
     folder.mkdir(parents=True)
@@ -102,6 +112,14 @@ def test_dask_local_cluster_gives_the_serial_files(three_datasets_one_corrupt, t
                                 scheduler=cluster.scheduler_address, progress=False)
     assert [(o.name, o.status, o.error) for o in distributed] == [(o.name, o.status, o.error) for o in serial]
     assert read_outputs(tmp_path / "dask") == read_outputs(tmp_path / "serial")
+
+
+def test_a_worker_process_that_dies_fails_only_its_dataset(tmp_path):
+    paths = [make_dataset(tmp_path / "d", f"scene{i}", i) for i in range(4)]
+    outcomes = run_batch(paths, tmp_path / "out", crashing_job, {}, workers=2, progress=False)
+    assert [o.status for o in outcomes] == ["done", "failed", "done", "done"]
+    assert "process died" in outcomes[1].error
+    assert sorted(read_outputs(tmp_path / "out")) == ["scene0/stats.json", "scene2/stats.json", "scene3/stats.json"]
 
 
 def test_outcomes_keep_the_order_of_the_paths(tmp_path):
