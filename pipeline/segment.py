@@ -508,10 +508,11 @@ def segment_rocks(
             dropped_swells += 1
             continue
         touches = bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))  # after GrabCut
         rocks.append(RockSegment(
             id=0, mask=mask, points_arm=rock_points, colors=rec.left[inside].astype(np.float64) / 255.0,
             touches_border=touches, pixel_count=int(mask.sum()),
-            height_m=rock_height, bbox=(box[0].start, box[0].stop, box[1].start, box[1].stop),
+            height_m=rock_height, bbox=(int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1),
         ))
         first_pixel.append(int(np.argmax(mask.ravel())))
     if dropped_small:

@@ -151,3 +151,11 @@ def test_pixels_whose_match_falls_outside_the_right_image_are_ignored():
     assert any("outside the right image" in note for note in seg.notes)
     kept = segment_rocks(rec, disparity_noise_px=0, ignore_outside_right=False)
     assert len(kept.rocks) == 1 and kept.rocks[0].touches_border
+
+
+def test_each_rock_bbox_holds_its_whole_mask(three):
+    *_, seg = three
+    for rock in seg.rocks:
+        r0, r1, c0, c1 = rock.bbox
+        assert rock.mask[r0:r1, c0:c1].sum() == rock.mask.sum()
+        assert rock.mask[r0].any() and rock.mask[r1 - 1].any() and rock.mask[:, c0].any() and rock.mask[:, c1 - 1].any()
