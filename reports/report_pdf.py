@@ -28,7 +28,7 @@ def draw_left_image(ax, image: np.ndarray, overlays: Sequence[Mapping]) -> None:
     Each overlay: {"id", "mask" (H, W bool), "five_points" ((5, 2) [P1, P2, P3, P4, C0] or None), "rank" or None}.
     Artists carry gids "outline-<id>", "five-points-<id>", "c0-<id>".
     """
-    ax.imshow(image, cmap="gray" if image.ndim == 2 else None, interpolation="nearest")
+    ax.imshow(image, cmap="gray" if image.ndim == 2 else None, interpolation="none")
     for overlay in overlays:
         mask = np.asarray(overlay["mask"], dtype=bool)
         if not mask.any():
@@ -104,7 +104,7 @@ def membership_figures(results: Mapping) -> list:
     fig.suptitle(f"Membership functions of the fuzzy system (distance for a reach of {reach_cm:g} cm)", fontsize=12)
     axes = fig.subplots(3, 2).ravel()
     for ax, (variable, pixels) in zip(axes, _membership_pixels(reach_cm)):
-        ax.imshow(pixels, interpolation="antialiased")
+        ax.imshow(pixels, interpolation="none")  # vector output embeds it as is: no resampling per report
         ax.set_axis_off()
         ax.set_gid(f"membership-{variable}")
     for ax in axes[len(MEMBERSHIP_VARIABLES):]:
@@ -123,9 +123,10 @@ def _membership_pixels(reach_cm: float) -> tuple:
     rendered = []
     for variable in MEMBERSHIP_VARIABLES:
         figure = membership_figure(touchability_system(), variable, reach_cm=reach_cm)
-        figure.set_dpi(130)
+        figure.set_dpi(110)
         figure.canvas.draw()
-        rendered.append((variable, np.asarray(figure.canvas.buffer_rgba()).copy()))
+        # RGB, not RGBA: an opaque picture is one image in the PDF instead of an image and its alpha mask.
+        rendered.append((variable, np.asarray(figure.canvas.buffer_rgba())[..., :3].copy()))
         plt.close(figure)
     return tuple(rendered)
 

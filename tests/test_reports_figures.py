@@ -168,4 +168,4 @@ def test_membership_page_shows_every_variable_from_the_fuzzy_figures(tmp_path):
     assert panels == [f"membership-{v}" for v in MEMBERSHIP_VARIABLES]
     assert "reach of 100 cm" in page.get_suptitle()
     pixels = dict(_membership_pixels(100.0))
-    assert all(image.ndim == 3 and image.shape[2] == 4 and image.std() > 0 for image in pixels.values())
+    assert all(image.ndim == 3 and image.shape[2] == 3 and image.std() > 0 for image in pixels.values())
