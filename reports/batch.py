@@ -159,18 +159,18 @@ def _limit_threads(threads: int) -> None:
 
 
 def _run_dask(paths, out_root, job, settings, scheduler, display) -> dict:
+    """On a Dask cluster: the overall bar moves as datasets finish (stage events stay on the workers)."""
     from distributed import Client, as_completed
 
     results = {}
     with Client(scheduler) as client:
         # pure=False: the same dataset run twice is two runs (skip-unchanged is the job's business).
-        futures = {client.submit(guarded, job, path, out_root, settings, None, pure=False, key=f"touchability-{i}"): path
-                   for i, path in enumerate(paths)}
+        futures = {client.submit(guarded, job, path, out_root, settings, None, pure=False): path for path in paths}
         for future in as_completed(list(futures)):
             path = futures[future]
             try:
                 results[path] = future.result()
-            except Exception as error:
+            except Exception as error:  # the task itself never raises (guarded): its worker was lost
                 results[path] = Outcome(path, Path(path).name, "failed", f"worker died: {error!r}").to_dict()
             display.finished(results[path])
     return results
