@@ -8,12 +8,15 @@ What is calibrated (everything else in the rule file is fixed by the paper's tex
 - distance (fractions of the reach): NEAR's plateau end, MEDIUM's peak, FAR's peak;
 - output: the peaks of LOW..HIGH (interior terms a Ruspini partition), VERYLOW's foot, VERYHIGH's foot.
 
-Objective: squared error of the 13 published TIndex values (Table 3's 9 rocks at reach 230 cm, Table 4's 4 at
-100 cm) computed with the shipped vectorised evaluator, plus hinge penalties that keep Table 3's order (its TRank)
-and Table 4's verdicts (rock 1 > 80 %, the others not), plus a penalty on every decrease of the index along SV,
-size and |orientation| sweeps over a grid of the other inputs (monotonicity is a design requirement, not only a
-test). least squares (scipy, trust region in a box that keeps the breakpoints ordered) from the current file's values; the result is rounded to each universe's grid (vertices on the
-grid keep the evaluator exact) and, with --write, written into the rule file. The rule tables are not fitted.
+Objective (scipy least squares, trust region, inside a box that keeps the breakpoints ordered; --restarts adds
+random starts in the box): the errors of the 13 published TIndex values (Table 3's 9 rocks at reach 230 cm,
+Table 4's 4 at 100 cm) computed with the shipped vectorised evaluator, hinge terms that keep Table 3's order (its
+TRank) and Table 4's verdicts (rock 1 > 80 %, the others not), and, with --mono-weight > 0, the worst decrease of
+the index along SV, size and |orientation| sweeps over a grid of the other inputs. During the search the output
+vertices may fall between grid points (the evaluator then integrates the triangles themselves, within ~1e-3 %);
+the result is rounded to each universe's grid, evaluated exactly, printed and, with --write, written into the
+rule file's `triangle = [...]` lines (the rest of the file, its reasoning included, is left as it is). The rule
+tables are not fitted: they are designed by hand (see their `why`).
 """
 from __future__ import annotations
 
@@ -62,7 +65,7 @@ BOUNDS = {
     "size.big_peak": (321, 700),
     "sv.low_plateau": (0, 35), "sv.low_foot": (36, 75), "sv.medium_left": (0, 35), "sv.medium_peak": (36, 90),
     "sv.high_peak": (91, 130),
-    "distance.near_plateau": (0.05, 0.45), "distance.medium_peak": (0.46, 0.7), "distance.far_peak": (0.71, 1.0),
+    "distance.near_plateau": (0.0, 0.44), "distance.medium_peak": (0.45, 0.8), "distance.far_peak": (0.81, 1.0),
     "tindex.verylow_foot": (15, 29.9), "tindex.low_peak": (30, 38), "tindex.mediumlow_peak": (39, 48),
     "tindex.medium_peak": (49, 60), "tindex.mediumhigh_peak": (61, 75), "tindex.high_peak": (76, 89),
     "tindex.high_foot": (90, 100), "tindex.veryhigh_foot": (89.5, 99),
@@ -98,6 +101,24 @@ def set_vector(data: dict, x: np.ndarray, rounded: bool = False) -> dict:
             tri[i] = float(value)
             entry["triangle"] = tri
     return data
+
+
+def write_triangles(text: str, data: dict) -> str:
+    """The rule file's text with every calibrated triangle replaced in place (comments and layout kept)."""
+    import re
+
+    for name, targets in PARAMETERS.items():
+        for var, term, _ in targets:
+            entry = next(t for t in _terms(data, var) if t["name"] == term)
+            section = "output.tindex" if var == "tindex" else f"inputs.{var}"
+            pattern = re.compile(r"(\[\[" + re.escape(section) + r"\.terms\]\]\s*\nname = \"" + re.escape(term) +
+                                 r"\"\s*\ntriangle = )\[[^\]]*\]")
+            new = "[" + ", ".join(f"{float(v):g}" if float(v) != int(v) else f"{float(v):.1f}"
+                                  for v in entry["triangle"]) + "]"
+            text, count = pattern.subn(lambda m: m.group(1) + new, text)
+            if count != 1:
+                raise SystemExit(f"cannot find the triangle of {section}.{term} in the rule file")
+    return text
 
 
 def read_targets():
@@ -171,11 +192,15 @@ def residual_factory(base: dict, rows, order_pairs, grid, mono_weight: float):
             t = evaluate_targets(data, rows)
             mono = monotonicity_violation(data, grid) if mono_weight > 0 else {}
         except Exception:
-            return np.full(len(rows) + len(order_pairs) + len(t4) + 1, 100.0)
+            return np.full(2 * len(rows) + len(order_pairs) + len(t4) + 3, 100.0)
         res = list(t - paper)
-        res += [7.0 * max(0.0, t[lo] - t[hi] + 0.1) for hi, lo in order_pairs]   # Table 3's order
+        res += [5.0 * max(0.0, abs(e) - 1.5) for e in t - paper]   # the bound the tests check is 2 points
+        res += [20.0 * max(0.0, t[lo] - t[hi] + 0.3) for hi, lo in order_pairs]   # Table 3 order, 0.3 margin
         res += [7.0 * (max(0.0, 82.0 - t[i]) if rock == 1 else max(0.0, t[i] - 78.0)) for i, rock in t4]
-        res.append(np.sqrt(mono_weight * sum(v[1] for v in mono.values())))
+        # the worst decrease along each input (and a little of their sum, so that the search sees every one)
+        for name in ("sv", "size", "orientation"):
+            worst, total = mono.get(name, (0.0, 0.0))
+            res.append(np.sqrt(mono_weight) * (worst + 0.01 * total))
         return np.array(res)
 
     return residuals
@@ -190,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--restarts", type=int, default=0, help="extra starts drawn uniformly in the box")
     parser.add_argument("--seed", type=int, default=0, help="seed of the restarts")
     parser.add_argument("--mono-weight", type=float, default=5.0,
-                        help="weight of the summed monotonicity violations against the squared table errors")
+                        help="weight of the squared worst monotonicity violation (per input) against the squared table errors")
     args = parser.parse_args(argv)
     from scipy.optimize import least_squares
 
@@ -227,9 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, value in zip(PARAMETERS, get_vector(fitted)):
         print(f"  {name} = {value:g}")
     if args.write:
-        import tomli_w
-
-        args.rules.write_text(tomli_w.dumps(fitted, multiline_strings=False))
+        args.rules.write_text(write_triangles(args.rules.read_text(), fitted))
         print(f"wrote {args.rules}")
     return 0
 

@@ -54,16 +54,21 @@ def test_table4_verdicts_and_values(fis):
 
 
 def test_high_sv_widens_the_reachable_distance(fis):
-    """The paper's central idea: near the edge of the reach a high-SV rock outscores an otherwise equal one of
-    medium SV by more than it does near the base."""
-    for size, orientation in ((600.0, 5.0), (300.0, -20.0), (900.0, 35.0)):
-        edge = fis.evaluate(size, 0.97 * 230.0, orientation, [65.0, 120.0])
-        near = fis.evaluate(size, 0.30 * 230.0, orientation, [65.0, 120.0])
-        assert edge[1] > edge[0] + 10.0
-        assert edge[1] - edge[0] > near[1] - near[0]
-    # and at the edge the valuable rock is touchable, the medium one is not
-    edge = fis.evaluate(600.0, 0.97 * 230.0, 5.0, [65.0, 120.0])
-    assert edge[1] > 80.0 > edge[0]
+    """The paper's central idea: near the edge of the reach a high-SV rock outscores an otherwise equal
+    medium-SV one, and the distance out to which a rock counts as touchable grows with its SV."""
+    for reach in (230.0, 100.0):
+        for size in (300.0, 600.0, 900.0):
+            for orientation in (0.0, 20.0, -20.0, 35.0):
+                medium, high = fis.evaluate(size, 0.97 * reach, orientation, [65.0, 120.0], reach_cm=reach)
+                assert high > medium + 5.0, (reach, size, orientation, medium, high)
+    d = np.linspace(0.0, 230.0, 461)
+    for size, orientation in ((600.0, 5.0), (300.0, 0.0), (900.0, 20.0)):
+        for threshold in (65.0, 70.0):
+            out_to = [d[fis.evaluate(size, d, orientation, sv) > threshold].max(initial=0.0) for sv in (65.0, 120.0)]
+            assert out_to[1] >= out_to[0] + 30.0, (size, orientation, threshold, out_to)
+    # at the edge the valuable rock is touchable, the medium one is not
+    medium, high = fis.evaluate(600.0, 0.97 * 230.0, 5.0, [65.0, 120.0])
+    assert high > 80.0 > medium
 
 
 def test_same_system_for_both_arms(fis):

@@ -46,7 +46,7 @@ def test_rule_firing_view(fis):
     fig = figures_fuzzy.rule_firing_figure(fis, example)
     top, bottom = fig.axes
     fired = len(top.patches)
-    assert 1 <= fired <= 16
+    assert 1 <= fired <= 18          # at most 2 sets per input fire: 16 general rules + the 2 specific ones
     assert "of 74" in top.get_title()
     centroid = [line for line in bottom.get_lines() if "centroid" in str(line.get_label())]
     assert len(centroid) == 1

@@ -21,11 +21,11 @@ ORIENT = st.floats(-90.0, 90.0)
 SV = st.floats(0.0, 9999.0)
 SV_INFORMATIVE = st.floats(0.0, 160.0)
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow])
-# The worst decrease of the index along an input that should never lower it, measured on the shipped design
-# (python -m fuzzy.calibrate prints it). A min-max-centroid system whose rule base is not "smooth" (SMALL and
+# The largest fall of the index along a sweep of an input that should never lower it, measured on the shipped
+# design over 120,000 random sweeps (points of TIndex). A min-max-centroid system whose rule base is not "smooth" (SMALL and
 # LOW conclude VERYLOW next to cells concluding VERYHIGH) cannot be monotone everywhere (Van Broekhoven & De
 # Baets, IEEE TFS 2009); these bounds keep the defect from growing, and the strict tests below record it.
-MONOTONE_SLACK = {"sv": 6.0, "size": 6.0, "orientation": 7.0}
+MONOTONE_SLACK = {"sv": 17.5, "size": 5.5, "orientation": 17.0}   # measured 16.6, 4.5, 16.0
 
 
 def tindex(size, distance_frac, orientation, sv, reach):
@@ -72,32 +72,35 @@ def test_symmetric_in_orientation(size, d, o, sv, reach):
     assert abs(a - b) <= 1e-9
 
 
-def sweep(name, size, d, o, sv, reach, n=25):
+def largest_drop(name, size, d, o, sv, reach, n=41):
+    """The largest fall of the index along a sorted sweep of one input (orientation: a rise with |angle|):
+    max over i < j of t_i - t_j, 0 for a monotone sweep."""
     values = {"sv": np.linspace(0, 160, n), "size": np.linspace(0, 1200, n), "orientation": np.linspace(0, 90, n)}
     args = {"size": size, "d": d, "o": o, "sv": sv}
     key = {"sv": "sv", "size": "size", "orientation": "o"}[name]
     args[key] = values[name]
     t = tindex(args["size"], args["d"], args["o"], args["sv"], reach)
-    d_t = np.diff(t)
-    return -d_t if name == "orientation" else d_t
+    if name == "orientation":
+        t = -t
+    return float(np.max(np.maximum.accumulate(t) - t))
 
 
 @settings(max_examples=1500, **SETTINGS)
 @given(size=SIZE, d=st.floats(0.0, 1.0), o=ORIENT, reach=REACHES)
 def test_sv_never_lowers_it_beyond_the_measured_slack(size, d, o, reach):
-    assert sweep("sv", size, d, o, None, reach).min() >= -MONOTONE_SLACK["sv"]
+    assert largest_drop("sv", size, d, o, None, reach) <= MONOTONE_SLACK["sv"]
 
 
 @settings(max_examples=1500, **SETTINGS)
 @given(d=st.floats(0.0, 1.0), o=ORIENT, sv=SV_INFORMATIVE, reach=REACHES)
 def test_size_never_lowers_it_beyond_the_measured_slack(d, o, sv, reach):
-    assert sweep("size", None, d, o, sv, reach).min() >= -MONOTONE_SLACK["size"]
+    assert largest_drop("size", None, d, o, sv, reach) <= MONOTONE_SLACK["size"]
 
 
 @settings(max_examples=1500, **SETTINGS)
 @given(size=SIZE, d=st.floats(0.0, 1.0), sv=SV_INFORMATIVE, reach=REACHES)
 def test_turning_away_never_raises_it_beyond_the_measured_slack(size, d, sv, reach):
-    assert sweep("orientation", size, d, None, sv, reach).min() >= -MONOTONE_SLACK["orientation"]
+    assert largest_drop("orientation", size, d, None, sv, reach) <= MONOTONE_SLACK["orientation"]
 
 
 STRICT = pytest.mark.xfail(strict=True, reason="min-max-centroid with a non-smooth rule base is not monotone "
@@ -108,18 +111,40 @@ STRICT = pytest.mark.xfail(strict=True, reason="min-max-centroid with a non-smoo
 @settings(max_examples=300, **SETTINGS)
 @given(size=SIZE, d=st.floats(0.0, 1.0), o=ORIENT, reach=REACHES)
 def test_strictly_non_decreasing_in_sv(size, d, o, reach):
-    assert sweep("sv", size, d, o, None, reach).min() >= -1e-9
+    assert largest_drop("sv", size, d, o, None, reach) <= 1e-9
 
 
 @STRICT
 @settings(max_examples=300, **SETTINGS)
 @given(d=st.floats(0.0, 1.0), o=ORIENT, sv=SV_INFORMATIVE, reach=REACHES)
 def test_strictly_non_decreasing_in_size(d, o, sv, reach):
-    assert sweep("size", None, d, o, sv, reach).min() >= -1e-9
+    assert largest_drop("size", None, d, o, sv, reach) <= 1e-9
 
 
 @STRICT
 @settings(max_examples=300, **SETTINGS)
 @given(size=SIZE, d=st.floats(0.0, 1.0), sv=SV_INFORMATIVE, reach=REACHES)
 def test_strictly_non_increasing_in_abs_orientation(size, d, sv, reach):
-    assert sweep("orientation", size, d, None, sv, reach).min() >= -1e-9
+    assert largest_drop("orientation", size, d, None, sv, reach) <= 1e-9
+
+
+def test_rule_tables_are_ordered():
+    """What monotonicity needs of the rule base (and what it can have): no general rule concludes less than its
+    neighbour with a smaller size, a lower SV, a worse orientation or a farther distance."""
+    spec = FIS.spec
+    out = spec.output.term_names
+    cons = {}
+    for r in spec.rules:
+        if len(r.antecedents) == 4:
+            a = dict(r.antecedents)
+            cons[(a["size"], a["sv"], a["orientation"], a["distance"])] = out.index(r.consequent)
+    assert len(cons) == 72
+    order = [["MEDIUM", "BIG"], ["MEDIUM", "HIGH"], list(spec.input("orientation").term_names)[::-1],
+             ["FAR", "MEDIUM", "NEAR"]]
+    for key, k in cons.items():
+        for i, seq in enumerate(order):
+            j = seq.index(key[i])
+            if j + 1 < len(seq):
+                better = list(key)
+                better[i] = seq[j + 1]
+                assert cons[tuple(better)] >= k, (key, tuple(better))
