@@ -205,24 +205,10 @@ def score_targets(records: list[dict], reach_cm: float, threshold: float) -> lis
 
 
 def _unpack_scores(result, count: int) -> list[tuple[float, int, bool, str | None]]:
-    # fuzzy's score returns per-target records or columns; read either.
-    if isinstance(result, list) or (hasattr(result, "__iter__") and not hasattr(result, "tindex")
-                                   and not isinstance(result, dict)):
-        rows = list(result)
-        return [(float(_get(r, "tindex")), int(_get(r, "rank")), bool(_get(r, "touchable")), _get(r, "reason", None))
-                for r in rows]
-    tindex = np.asarray(_get(result, "tindex"), dtype=float).reshape(-1)
-    rank = np.asarray(_get(result, "rank")).reshape(-1)
-    touchable = np.asarray(_get(result, "touchable")).reshape(-1)
-    reasons = _get(result, "reason", None)
-    reasons = list(reasons) if reasons is not None else [None] * count
-    return [(float(tindex[i]), int(rank[i]), bool(touchable[i]), reasons[i] or None) for i in range(count)]
-
-
-def _get(obj, name, *default):
-    if isinstance(obj, dict):
-        return obj[name] if not default else obj.get(name, default[0])
-    return getattr(obj, name, *default)
+    """fuzzy.ScoreResult (columns in input order) -> one tuple per target; "" reasons become None."""
+    reasons = list(result.reason) if result.reason is not None else [""] * count
+    return [(float(result.tindex[i]), int(result.rank[i]), bool(result.touchable[i]), reasons[i] or None)
+            for i in range(count)]
 
 
 def versions() -> dict:
