@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from reports.atomic import atomic_path, dumps_json, write_json, write_text
-from reports.results import SCHEMA, clean_number, validate
+from reports.results import SCHEMA, SIZINGS, clean_number, validate
 
 OUTPUTS = ("results.json", "disparity.pfm", "cloud.ply", "ranked_map.png", "report.pdf")
 FINGERPRINT_FILE = "fingerprint.json"
@@ -48,6 +48,10 @@ def run_dataset(path: str, out_root: str, settings: dict, progress: Callable[[st
     import pipeline.segment  # noqa: F401
 
     settings = {**DEFAULT_SETTINGS, **settings}
+    if settings["sizing"] not in SIZINGS:
+        from pipeline.errors import PipelineError
+
+        raise PipelineError(f"sizing must be one of {', '.join(SIZINGS)}, got {settings['sizing']!r}")
     stage = _Stages(progress)
     stage("load")
     dataset = datasets.load(path)
