@@ -97,6 +97,15 @@ def test_run_writes_every_output_with_a_valid_schema(batch):
     assert len(o3d.io.read_point_cloud(str(folder / "cloud.ply")).points) > 1000
     assert not list(folder.rglob(".*.tmp*"))  # no temporary file left behind
 
+    # the map of this real run: one marker per target, the touchable ones ringed
+    from reports.ranked_map import draw_ranked_map
+
+    fig = draw_ranked_map(results)
+    gids = [a.get_gid() for a in fig.findobj() if isinstance(a.get_gid(), str)]
+    assert sorted(g for g in gids if g.startswith("target-")) == sorted(f"target-{t['id']}" for t in targets)
+    assert sorted(g for g in gids if g.startswith("touchable-")) == sorted(
+        f"touchable-{t['id']}" for t in targets if t["touchable"])
+
 
 def test_second_run_is_identical_and_an_unchanged_dataset_is_skipped(batch, tmp_path, capsys):
     out, scene = tmp_path / "out", batch["scene"]
