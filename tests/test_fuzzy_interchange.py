@@ -1,6 +1,8 @@
 """MATLAB .fis and IEC 61131-7 FCL: export, import, and a round trip that gives identical outputs."""
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -29,24 +31,14 @@ def test_round_trip_gives_identical_outputs(fis, tmp_path, fmt):
     assert back.spec.input("distance").scale == "reach"
     for reach in (230.0, 100.0):
         x = inputs(reach)
-        with np.errstate(all="ignore"), pytest.warns(None) if False else _nowarn():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")     # sizes and SVs beyond the universes are clipped in both
             a = fis.evaluate(*x, reach_cm=reach)
             b = back.evaluate(*x, reach_cm=reach)
         assert np.max(np.abs(a - b)) < 1e-9
     # and the sampled membership functions are the same arrays
     for va, vb in zip(fis.scaled_spec(230.0).inputs, back.scaled_spec(230.0).inputs):
         assert np.allclose(va.sampled(), vb.sampled(), atol=1e-12, rtol=0)
-
-
-class _nowarn:
-    def __enter__(self):
-        import warnings
-        self._w = warnings.catch_warnings()
-        self._w.__enter__()
-        warnings.simplefilter("ignore")
-
-    def __exit__(self, *exc):
-        self._w.__exit__(*exc)
 
 
 def test_fis_is_matlab_shaped(fis):
