@@ -106,7 +106,7 @@ def rule_firing_figure(fis, inputs: dict, reach_cm: float = 230.0):
     fired = [s for s in strengths if s[2] > 0]
     cuts = compiled.firing(clipped)[:, 0]
     tindex = float(fis.evaluate(*values, reach_cm=reach_cm)[0])
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5), layout="constrained",
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 7.5), layout="constrained",
                                       gridspec_kw={"height_ratios": [max(1, len(fired)) * 0.35 + 1, 2]})
     labels = [f"R{n}: " + " & ".join(f"{v}={t}" for v, t in r.antecedents) + f" → {r.consequent}" for n, r, _ in fired]
     top.barh(range(len(fired)), [w for *_, w in fired], color="tab:orange")
@@ -115,7 +115,7 @@ def rule_firing_figure(fis, inputs: dict, reach_cm: float = 230.0):
     top.set_xlim(0, 1)
     top.set_xlabel("firing strength (min of the memberships)")
     shown = ", ".join(f"{k} = {float(inputs[k]):g}" for k in ("size", "distance", "orientation", "sv"))
-    top.set_title(f"Rules fired for {shown} (reach {reach_cm:g} cm): {len(fired)} of {len(spec.rules)}",
+    top.set_title(f"Rules fired for {shown} (reach {reach_cm:g} cm):\n{len(fired)} of {len(spec.rules)}",
                   fontsize=9)
     grid = spec.output.grid()
     table = spec.output.sampled()
