@@ -214,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--maxiter", type=int, default=3000)
     parser.add_argument("--restarts", type=int, default=0, help="extra starts drawn uniformly in the box")
     parser.add_argument("--seed", type=int, default=0, help="seed of the restarts")
-    parser.add_argument("--mono-weight", type=float, default=5.0,
+    parser.add_argument("--mono-weight", type=float, default=0.0,
                         help="weight of the squared worst monotonicity violation (per input) against the squared table errors")
     args = parser.parse_args(argv)
     from scipy.optimize import least_squares

@@ -25,7 +25,7 @@ SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow])
 # design over 120,000 random sweeps (points of TIndex). A min-max-centroid system whose rule base is not "smooth" (SMALL and
 # LOW conclude VERYLOW next to cells concluding VERYHIGH) cannot be monotone everywhere (Van Broekhoven & De
 # Baets, IEEE TFS 2009); these bounds keep the defect from growing, and the strict tests below record it.
-MONOTONE_SLACK = {"sv": 17.5, "size": 5.5, "orientation": 17.0}   # measured 16.6, 4.5, 16.0
+MONOTONE_SLACK = {"sv": 14.5, "size": 4.5, "orientation": 13.5}   # measured 13.8, 3.6, 12.8
 
 
 def tindex(size, distance_frac, orientation, sv, reach):
