@@ -158,14 +158,33 @@ def _limit_threads(threads: int) -> None:
         cv2.setNumThreads(threads)
 
 
+class _DaskEvents:
+    """The stage-event sink a Dask task gets: each event goes to the scheduler's event log under `topic`,
+    which the client that submitted the batch subscribes to (no Queue object travels with the task)."""
+
+    def __init__(self, topic: str):
+        self.topic = topic
+
+    def put(self, item) -> None:
+        from distributed import get_worker
+
+        get_worker().log_event(self.topic, item)
+
+
 def _run_dask(paths, out_root, job, settings, scheduler, display) -> dict:
-    """On a Dask cluster: the overall bar moves as datasets finish (stage events stay on the workers)."""
+    import uuid
+
     from distributed import Client, as_completed
 
     results = {}
     with Client(scheduler) as client:
+        events = None
+        if display.enabled:
+            topic = f"touchability-progress-{uuid.uuid4().hex}"
+            client.subscribe_topic(topic, lambda event: display.put(event[1]))
+            events = _DaskEvents(topic)
         # pure=False: the same dataset run twice is two runs (skip-unchanged is the job's business).
-        futures = {client.submit(guarded, job, path, out_root, settings, None, pure=False): path for path in paths}
+        futures = {client.submit(guarded, job, path, out_root, settings, events, pure=False): path for path in paths}
         for future in as_completed(list(futures)):
             path = futures[future]
             try:
@@ -173,6 +192,8 @@ def _run_dask(paths, out_root, job, settings, scheduler, display) -> dict:
             except Exception as error:  # the task itself never raises (guarded): its worker was lost
                 results[path] = Outcome(path, Path(path).name, "failed", f"worker died: {error!r}").to_dict()
             display.finished(results[path])
+        if events is not None:
+            client.unsubscribe_topic(events.topic)
     return results
 
 

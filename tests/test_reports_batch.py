@@ -103,13 +103,14 @@ def test_two_processes_give_the_serial_files(three_datasets_one_corrupt, tmp_pat
     assert len(read_outputs(tmp_path / "serial")) == 2
 
 
-def test_dask_local_cluster_gives_the_serial_files(three_datasets_one_corrupt, tmp_path):
+def test_dask_local_cluster_gives_the_serial_files(three_datasets_one_corrupt, tmp_path, capsys):
     from distributed import LocalCluster
 
     serial = run_batch(three_datasets_one_corrupt, tmp_path / "serial", image_statistics_job, {}, progress=False)
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
         distributed = run_batch(three_datasets_one_corrupt, tmp_path / "dask", image_statistics_job, {},
                                 scheduler=cluster.scheduler_address, progress=True)  # stage events via Dask
+    assert "0/7 , load" in capsys.readouterr().err  # a stage bar per dataset, fed from the Dask workers
     assert [(o.name, o.status, o.error) for o in distributed] == [(o.name, o.status, o.error) for o in serial]
     assert read_outputs(tmp_path / "dask") == read_outputs(tmp_path / "serial")
 
