@@ -9,6 +9,10 @@ A job that raises is recorded as "failed" with its error (one line) and the trac
 out_root/<name>/error.txt; the other datasets carry on. Outcomes come back in the order of `paths`, whatever
 order the workers finish in, and the job itself decides everything it writes, so serial, `--workers N` and
 `--scheduler` runs give the same files.
+
+Progress (tqdm, on stderr): an overall bar over the datasets and a bar per running dataset over its stages,
+fed by the job's `progress` calls: directly (serial), through a multiprocessing queue (processes) or through
+the Dask scheduler's event log (`--scheduler`).
 """
 from __future__ import annotations
 
