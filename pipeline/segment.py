@@ -52,6 +52,12 @@ import numpy as np
 from pipeline.reconstruction import Reconstruction
 
 
+def _dot3(points: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """points (..., 3) . vector, column by column: for a whole image's points this is as fast as a BLAS product
+    and, unlike it, never waits on BLAS threads that a busy machine has descheduled (seen: 2 ms -> 250 ms)."""
+    return points[..., 0] * vector[0] + points[..., 1] * vector[1] + points[..., 2] * vector[2]
+
+
 @dataclass
 class GroundModel:
     """The ground: a plane n.p + offset = 0 (n up, unit) plus a polynomial height correction over the plane."""
@@ -87,11 +93,12 @@ class GroundModel:
         return cls(normal=normal, offset=float(offset), basis=np.stack([e1, e2]))
 
     def plane_height(self, points) -> np.ndarray:
-        return np.asarray(points, dtype=np.float64) @ self.normal + self.offset
+        return _dot3(np.asarray(points, dtype=np.float64), self.normal) + self.offset
 
     def in_plane(self, points) -> np.ndarray:
         """(N, 2) coordinates of the points along e1, e2."""
-        return np.asarray(points, dtype=np.float64) @ self.basis.T
+        points = np.asarray(points, dtype=np.float64)
+        return np.stack([_dot3(points, self.basis[0]), _dot3(points, self.basis[1])], axis=-1)
 
     def _design(self, ab: np.ndarray) -> np.ndarray:
         ab = np.clip(ab, self.bounds_ab[0], self.bounds_ab[1])
@@ -101,7 +108,29 @@ class GroundModel:
     def _polynomial(self, ab: np.ndarray) -> np.ndarray:
         if self.degree == 0 or len(self.coefficients) == 0:
             return np.zeros(len(ab))
-        return self._design(ab) @ self.coefficients
+        # term by term (the order of _design): no (N, terms) design matrix for a whole image's points
+        ab = np.clip(ab, self.bounds_ab[0], self.bounds_ab[1])
+        s = (ab[:, 0] - self.centre_ab[0]) / self.scale_ab
+        t = (ab[:, 1] - self.centre_ab[1]) / self.scale_ab
+        s_powers, t_powers = [None, s], [None, t]
+        for _ in range(2, self.degree + 1):
+            s_powers.append(s_powers[-1] * s)
+            t_powers.append(t_powers[-1] * t)
+        out = np.zeros(len(ab))
+        k = 0
+        for i in range(self.degree + 1):
+            for j in range(self.degree + 1 - i):
+                c = self.coefficients[k]
+                k += 1
+                if i == 0 and j == 0:
+                    out += c
+                elif i == 0:
+                    out += c * t_powers[j]
+                elif j == 0:
+                    out += c * s_powers[i]
+                else:
+                    out += c * (s_powers[i] * t_powers[j])
+        return out
 
     def _grid(self, ab: np.ndarray) -> np.ndarray:
         if self.grid is None:
@@ -168,8 +197,16 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
     sample = points if len(points) <= 60000 else points[rng.choice(len(points), 60000, replace=False)]
     o3d.utility.random.seed(seed)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample.astype(np.float64)))
-    (a, b, c, d), inliers = cloud.segment_plane(distance_threshold=ransac_threshold_m, ransac_n=3,
-                                                 num_iterations=1000)
+    # Open3D's RANSAC runs its trials in parallel and stops early once the best plane is 'probable enough':
+    # with several threads the plane then depends on their timing (seen on rover-stereo-a: 0.5 mm of height
+    # between two runs). One thread makes the seed decide the plane.
+    threads = o3d.utility.get_max_threads()
+    o3d.utility.set_max_threads(1)
+    try:
+        (a, b, c, d), inliers = cloud.segment_plane(distance_threshold=ransac_threshold_m, ransac_n=3,
+                                                     num_iterations=1000)
+    finally:
+        o3d.utility.set_max_threads(threads)
     normal = np.array([a, b, c], dtype=np.float64)
     scale = np.linalg.norm(normal)
     normal, d = normal / scale, d / scale
@@ -195,6 +232,7 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
     cells = np.floor((ab - model.grid_origin) / grid_cell_m).astype(int)
     shape = tuple(cells.max(axis=0) + 1)
     flat = np.ravel_multi_index(cells.T, shape)
+    design = model._design(ab)  # the sample does not move between trims: build its design matrix once
     keep = np.abs(r) < ransac_threshold_m
     # Coarse to fine: a loose trim first lets the surface follow undulations the plane's inliers missed,
     # the final tight trim drops everything standing above the ground (rocks) from the fit.
@@ -202,8 +240,12 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
         if keep.sum() < 3 * (degree + 1) * (degree + 2):
             break
         model.grid = None
-        model.coefficients = np.linalg.lstsq(model._design(ab[keep]), r[keep], rcond=None)[0]
-        residual = r - model._polynomial(ab)
+        kept_design = design[keep]
+        # normal equations: the design is well conditioned (normalised coordinates, low degree), and a 6x6
+        # solve costs a fraction of an SVD of the whole sample
+        model.coefficients = np.linalg.solve(kept_design.T @ kept_design, kept_design.T @ r[keep])
+        polynomial = design @ model.coefficients
+        residual = r - polynomial
         if grid_cell_m > 0:
             size = int(np.prod(shape))
             counts = np.bincount(flat[keep], minlength=size)
@@ -211,7 +253,11 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
             if filled.any():
                 # per-cell lower quantile of the kept residuals: robust to stray stereo points, and biased
                 # against the low rims of rocks that the trim still lets in (rocks only ever add height)
-                order = np.lexsort((residual[keep], flat[keep]))
+                kept_residual = residual[keep]
+                low, span = kept_residual.min(), max(float(np.ptp(kept_residual)), 1e-12)
+                # one float sort keyed by (cell, residual): the residual, scaled into [0, 0.5], orders
+                # within a cell (a third of the cost of np.lexsort on two keys)
+                order = np.argsort(flat[keep] + 0.5 * (kept_residual - low) / span)
                 starts = np.r_[0, np.cumsum(counts)[:-1]]
                 middle = np.where(filled, starts + (counts * ground_quantile).astype(int), 0)
                 medians = residual[keep][order][np.minimum(middle, max(int(keep.sum()) - 1, 0))]
@@ -223,7 +269,7 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
                     _, (gi, gj) = distance_transform_edt(missing, return_indices=True)
                     grid = grid[gi, gj]
                 model.grid = grid
-        residual = r - model.correction(ab)
+        residual = r - (polynomial + model._grid(ab))
         spread = 1.4826 * np.median(np.abs(residual[keep]))
         # Anything far below the surface is ground the model has not reached yet (rocks stand above it);
         # only gross outliers (10 spreads, at least 10 cm) are left out.
@@ -231,7 +277,11 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
     return model
 
 
-def _refine_with_image(mask: np.ndarray, image: np.ndarray, allowed: np.ndarray, ring: int = 10,
+_REFINE_RING = 10
+"""Width (px) of the probable-background band GrabCut may move a rock's edge into."""
+
+
+def _refine_with_image(mask: np.ndarray, image: np.ndarray, allowed: np.ndarray, ring: int = _REFINE_RING,
                        erode: int = 4, iterations: int = 3) -> np.ndarray:
     """Snap a rock mask to the image's colour edges with GrabCut (cv2.grabCut): the eroded mask is sure rock,
     the mask probable rock, a `ring`-pixel band around it probable background, beyond that sure background.
@@ -308,6 +358,29 @@ def _grow(labels: np.ndarray, allowed: np.ndarray, cut_right: np.ndarray, cut_do
             break
         labels = np.where(new > 0, new, labels)
     return labels
+
+
+def _grow_by_piece(labels: np.ndarray, allowed: np.ndarray, cut_right: np.ndarray, cut_down: np.ndarray,
+                   iterations: int) -> np.ndarray:
+    """`_grow`, run separately on each 4-connected piece of (allowed or labelled) pixels that holds a label,
+    within its bounding box: growth never leaves such a piece, so the result is the same as on the whole image,
+    without sweeping the whole image `iterations` times."""
+    import cv2
+
+    region = (allowed | (labels > 0)).astype(np.uint8)
+    count, pieces, stats, _ = cv2.connectedComponentsWithStats(region, connectivity=4)
+    seeded = np.unique(pieces[labels > 0])
+    out = labels.copy()
+    for piece in seeded[seeded > 0]:
+        x0, y0, width, height = stats[piece, :4]
+        y1, x1 = y0 + height, x0 + width
+        inside = pieces[y0:y1, x0:x1] == piece
+        local = np.where(inside, labels[y0:y1, x0:x1], 0)
+        grown = _grow(local, allowed[y0:y1, x0:x1] & inside, cut_right[y0:y1, x0:x1 - 1],
+                      cut_down[y0:y1 - 1, x0:x1], iterations)
+        view = out[y0:y1, x0:x1]
+        view[inside] = grown[inside]
+    return out
 
 
 def _components(mask: np.ndarray, cut_right: np.ndarray, cut_down: np.ndarray) -> tuple[int, np.ndarray]:
@@ -450,23 +523,25 @@ def segment_rocks(
         cut_right = ~(dz_right <= np.minimum(jump[:, :-1], jump[:, 1:]))  # NaN counts as a cut
         cut_down = ~(dz_down <= np.minimum(jump[:-1, :], jump[1:, :]))
 
+    from scipy.ndimage import binary_fill_holes, find_objects
+
     count, cores = _components(strong, cut_right, cut_down)
     labels = np.zeros((h, w), dtype=np.int32)
     next_label = 1
     dropped_swells = 0
-    for k in range(1, count + 1):
-        region = cores == k
+    for k, core_box in enumerate(find_objects(cores, max_label=count), start=1):
+        if core_box is None:
+            continue
+        (y0, y1), (x0, x1) = (core_box[0].start, core_box[0].stop), (core_box[1].start, core_box[1].stop)
+        crop = cores[core_box] == k
         # A low, wide region is a terrain swell as a whole: judge it before any split can cut it into pieces
         # that each look rock-shaped.
-        region_points = points[region]
+        region_points = points[core_box][crop]
         region_extent = np.ptp(ground.in_plane(region_points), axis=0).max()
-        if region_extent >= min_size_m and np.nanmax(heights[region]) < min_height_ratio * region_extent \
-                and region.sum() >= min_pixels:
+        if region_extent >= min_size_m and np.nanmax(heights[core_box][crop]) < min_height_ratio * region_extent \
+                and crop.sum() >= min_pixels:
             dropped_swells += 1
             continue
-        ys, xs = np.nonzero(region)
-        y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
-        crop = region[y0:y1, x0:x1]
         pieces = _split_by_height(crop, np.nan_to_num(heights[y0:y1, x0:x1], nan=-1.0),
                                   cut_right[y0:y1, x0:x1 - 1], cut_down[y0:y1 - 1, x0:x1],
                                   float(height_threshold_m), min_pixels, prominence_m)
@@ -476,45 +551,56 @@ def segment_rocks(
             view = labels[y0:y1, x0:x1]
             view[piece] = next_label
             next_label += 1
-    labels = _grow(labels, weak, cut_right, cut_down, grow_px)
-
-    from scipy.ndimage import binary_fill_holes, find_objects
+    labels = _grow_by_piece(labels, weak, cut_right, cut_down, grow_px)
 
     rocks: list[RockSegment] = []
     dropped_small = 0
     first_pixel = []
+    # Each rock is worked on in a window around it (its box plus GrabCut's band), never on the whole image.
+    margin = _REFINE_RING + 2
     for k, box in enumerate(find_objects(labels), start=1):
         if box is None:
             continue
-        crop = labels[box] == k
-        filled = binary_fill_holes(crop) & ((labels[box] == 0) | crop)
-        mask = np.zeros((h, w), dtype=bool)
-        mask[box] = filled
+        wy0, wy1 = max(0, box[0].start - margin), min(h, box[0].stop + margin)
+        wx0, wx1 = max(0, box[1].start - margin), min(w, box[1].stop + margin)
+        window = (slice(wy0, wy1), slice(wx0, wx1))
+        inner = (slice(box[0].start - wy0, box[0].stop - wy0), slice(box[1].start - wx0, box[1].stop - wx0))
+        local_labels = labels[window]
+        own = local_labels == k
+        mask = np.zeros(own.shape, dtype=bool)
+        mask[inner] = binary_fill_holes(own[inner]) & ((local_labels[inner] == 0) | own[inner])
         if refine_with_image:
-            mask = _refine_with_image(mask, rec.left, (labels == 0) | (labels == k))
-        inside = mask & valid
+            mask = _refine_with_image(mask, rec.left[window], (local_labels == 0) | own, ring=_REFINE_RING)
+        inside = mask & valid[window]
         if main_cluster_only:
-            inside = _main_cluster(inside, points, rec.intrinsics.fx, depth)
-        rock_points = points[inside]
-        if mask.sum() < min_pixels or len(rock_points) < 3:
+            inside = _main_cluster(inside, points[window], rec.intrinsics.fx, depth[window])
+        rock_points = points[window][inside]
+        pixel_count = int(mask.sum())
+        if pixel_count < min_pixels or len(rock_points) < 3:
             dropped_small += 1
             continue
         extent = np.ptp(ground.in_plane(rock_points), axis=0).max()
         if extent < min_size_m:
             dropped_small += 1
             continue
-        rock_height = float(np.nanmax(heights[inside])) if np.isfinite(heights[inside]).any() else 0.0
+        rock_heights = heights[window][inside]
+        rock_height = float(np.nanmax(rock_heights)) if np.isfinite(rock_heights).any() else 0.0
         if rock_height < min_height_ratio * extent:
             dropped_swells += 1
             continue
-        touches = bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+        touches = bool((wy0 == 0 and mask[0].any()) or (wy1 == h and mask[-1].any())
+                       or (wx0 == 0 and mask[:, 0].any()) or (wx1 == w and mask[:, -1].any()))
         rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))  # after GrabCut
+        full = np.zeros((h, w), dtype=bool)
+        full[window] = mask
         rocks.append(RockSegment(
-            id=0, mask=mask, points_arm=rock_points, colors=rec.left[inside].astype(np.float64) / 255.0,
-            touches_border=touches, pixel_count=int(mask.sum()),
-            height_m=rock_height, bbox=(int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1),
+            id=0, mask=full, points_arm=rock_points,
+            colors=rec.left[window][inside].astype(np.float64) / 255.0,
+            touches_border=touches, pixel_count=pixel_count,
+            height_m=rock_height,
+            bbox=(wy0 + int(rows[0]), wy0 + int(rows[-1]) + 1, wx0 + int(cols[0]), wx0 + int(cols[-1]) + 1),
         ))
-        first_pixel.append(int(np.argmax(mask.ravel())))
+        first_pixel.append((wy0 + int(rows[0])) * w + wx0 + int(np.argmax(mask[rows[0]])))
     if dropped_small:
         notes.append(f"{dropped_small} tiny above-ground clusters dropped (< {min_pixels} px or < "
                      f"{100 * min_size_m:.0f} cm across)")
