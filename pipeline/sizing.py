@@ -14,8 +14,11 @@ for the centroid (and, on request, for the footprint):
    ellipsoid of any orientation the ridge is the midpoint of every such chord): the visible points on the
    camera's side of the ridge are reflected through it (height kept) and stand in for the hidden back flank.
    The ridge position is smoothed by a running median over three slices. Then, when a free-space test is
-   given (`seen_through_test`, from the dense depth map), every reflected point whose foot on the ground the
-   camera actually sees is dropped: the rock cannot stand where the camera sees the ground behind it.
+   given (`seen_through_test`, from the dense depth map), every reflected point that the camera sees past
+   (its ray goes on to the ground behind the rock) is dropped: the rock's back stays under the rays that graze
+   its top. (Testing the reflected points' feet instead carved next to nothing, since the ray to a foot ends
+   there: the centroid's distance error median was 0.29 cm on exact disparity, 0.45 cm on dense; carving the
+   points themselves: 0.15 and 0.22 cm.)
    Without a camera position (`camera_arm_m=None`) nothing is completed.
 2. **Footprint.** `cv2.minAreaRect` of the visible points projected on the local ground plane (the ground
    model's tangent plane under the rock). Each point is a pixel centre, so the outline lies half a pixel further
@@ -25,6 +28,11 @@ for the centroid (and, on request, for the footprint):
    visible points give a footprint-area |error| median of 8 % (signed -6 %, p90 21 %) while the completed one
    gives 15 % (signed +15 %, p90 46 %): the rendered rocks are tilted and clipped, their ridge is seldom over
    their centre, and the reflection overshoots. The completion does halve the centroid's error (step 4).
+   Also measured and not kept: a rear edge from the occlusion shadow (per image column, the rock's back lies
+   between its topmost visible point and the first visible ground above it in the image; the front slope
+   mirrored about the column's highest point, clipped to that interval) gave |error| median 25 % (signed
+   +25 %, p90 64 %) on exact disparity and 65 % on dense; a fixed fraction of that interval overshoots too
+   (0.3: +18 % exact, +63 % dense): the minimum-area rectangle takes the farthest column's estimate.
 3. **Height** = 99th percentile of the height above the local ground (robust to a stray point).
 4. **Centroid** = volume centroid of the exposed solid, taken as a height field: the points are binned on a
    ground grid (cell ~ 1/50 of the rock, >= 3 mm), each cell holds the highest point over it, holes inside the
@@ -134,10 +142,12 @@ def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_h
         if np.linalg.norm(view) > 1e-9:
             hidden_ab, hidden_h = _mirror_about_ridge(ab, view / np.linalg.norm(view), h)
             if seen_through is not None and len(hidden_ab):
-                # Free-space carving: a completed point whose foot the camera sees (its view ray passes the foot
-                # and ends farther away) cannot be under the rock.
-                feet = origin + hidden_ab @ frame + 0.005 * normal
-                keep = ~np.asarray(seen_through(feet), dtype=bool)
+                # Free-space carving: a completed point the camera sees past (its view ray passes the point at
+                # its height and ends farther away, on the ground behind the rock) is not rock. Tested at the
+                # point itself: its foot on the ground is almost never seen past (the ray to the foot ends at
+                # the foot), so testing the feet carved next to nothing.
+                lifted = origin + hidden_ab @ frame + np.multiply.outer(hidden_h, normal)
+                keep = ~np.asarray(seen_through(lifted), dtype=bool)
                 hidden_ab, hidden_h = hidden_ab[keep], hidden_h[keep]
             ab, h = np.r_[ab, hidden_ab], np.r_[h, hidden_h]
             completed = True
