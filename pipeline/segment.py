@@ -10,7 +10,8 @@ The recipe (every choice is a keyword of `segment_rocks`):
    farther than `max_range_m` from the arm origin (default: 2 x the arm's reach, horizontally) are dropped,
    and so are points whose expected depth noise is too coarse to tell a rock from the ground
    (3 sigma_z > `max_height_threshold_m`, with sigma_z = z^2 sigma_d / (f B), sigma_d = `disparity_noise_px`).
-3. **Ground.** A RANSAC plane (Open3D `segment_plane`, fixed seed) on the remaining points, oriented up. With
+3. **Ground.** A RANSAC plane (Open3D `segment_plane`, fixed seed, one thread: with several the plane
+   depended on thread timing) on the remaining points, oriented up. With
    an arm frame, a dominant plane tilted more than 30 deg from +Z is not the ground (a rock or a wall filling
    the view): nothing is segmented and a note says so. Then a local refinement for undulating terrain: a
    polynomial height surface of degree `ground_degree` over the plane plus a grid of local median heights

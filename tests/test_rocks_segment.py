@@ -159,3 +159,30 @@ def test_each_rock_bbox_holds_its_whole_mask(three):
         r0, r1, c0, c1 = rock.bbox
         assert rock.mask[r0:r1, c0:c1].sum() == rock.mask.sum()
         assert rock.mask[r0].any() and rock.mask[r1 - 1].any() and rock.mask[:, c0].any() and rock.mask[:, c1 - 1].any()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_growing_piece_by_piece_equals_growing_over_the_whole_image(seed):
+    """The per-piece growth (each connected piece in its own bounding box) is an exact shortcut."""
+    from pipeline.segment import _grow, _grow_by_piece
+
+    rng = np.random.default_rng(seed)
+    h, w = 40, 50
+    allowed = rng.random((h, w)) < 0.6
+    labels = np.where(allowed & (rng.random((h, w)) < 0.03), rng.integers(1, 5, (h, w)), 0).astype(np.int32)
+    cut_right = rng.random((h, w - 1)) < 0.1
+    cut_down = rng.random((h - 1, w)) < 0.1
+    for iterations in (1, 3, 25):
+        expected = _grow(labels, allowed, cut_right, cut_down, iterations)
+        assert np.array_equal(_grow_by_piece(labels, allowed, cut_right, cut_down, iterations), expected)
+    assert (expected > 0).sum() > (labels > 0).sum()  # the case is not trivial: something grew
+
+
+def test_ground_fit_restores_open3d_threads():
+    """RANSAC runs on one thread (determinism); the caller's Open3D thread setting is left as it was."""
+    import open3d as o3d
+
+    before = o3d.utility.get_max_threads()
+    rec, *_ = build(three_rocks())
+    segment_rocks(rec, disparity_noise_px=0)
+    assert o3d.utility.get_max_threads() == before
