@@ -8,6 +8,13 @@ What the formats cannot say natively is carried in comments that other readers s
   in .fis, `(* samples N *)` in FCL;
 - a universe that scales with the arm's reach (distance): `% touchability-scale: reach R` / `(* scale reach R *)`
   (the file itself holds centimetres for that reach, R = the `reach_cm` it was exported at).
+Inference operators: AND min or product (.fis AndMethod='min'/'prod', FCL AND : MIN / PROD), accumulation max or
+sum, and the rule weight (.fis "(w)" on each rule line, FCL "WITH w"). The formats' sum is not quite ours: MATLAB's
+AggMethod='sum' adds the implied (clipped) output sets rule by rule, and FCL's ACCU : BSUM is the bounded sum
+min(1, a + b), while skfuzzy (and this package) adds the rules' strengths and clips once. With the shipped 1e-9
+weights every clipped area is linear in the strength to ~1e-9 and no sum comes near 1, so the three agree to ~1e-9
+relative; the files mark our reading (`% touchability-accumulation: strength-sum`) and the reader takes 'sum' /
+BSUM / NSUM as it. Only one weight shared by every rule is supported (the spec has one).
 MATLAB membership functions are single trimf/trapmf shapes, so an orientation set made of two mirrored triangles
 is written as two MFs, NAME_neg and NAME_pos, with each rule that uses it written twice (max aggregation of the
 two rules equals the rule on their union); the reader merges them back. FCL terms are point lists, written as is.
@@ -120,10 +127,13 @@ def write_fis(spec: SystemSpec, reach_cm: float = 230.0, name: str = "touchabili
             combos = [prev + [x] for prev in combos for x in c]
         out = mf_index[OUTPUT_NAME][expanded[(OUTPUT_NAME, rule.consequent)][0]]
         for combo in combos:
-            rule_lines.append(f"{' '.join(str(x) for x in combo)}, {out} (1) : 1")
-    lines += [f"NumRules={len(rule_lines)}", "AndMethod='min'", "OrMethod='max'", "ImpMethod='min'",
-              "AggMethod='max'", "DefuzzMethod='centroid'",
+            rule_lines.append(f"{' '.join(str(x) for x in combo)}, {out} ({_num(spec.rule_weight)}) : 1")
+    and_method = "prod" if spec.and_method == "product" else "min"
+    lines += [f"NumRules={len(rule_lines)}", f"AndMethod='{and_method}'", "OrMethod='max'", "ImpMethod='min'",
+              f"AggMethod='{spec.accumulation}'", "DefuzzMethod='centroid'",
               f"% touchability-no-rule-fired: {_num(spec.no_rule_fired_tindex)}"]
+    if spec.accumulation == "sum":
+        lines.append("% touchability-accumulation: strength-sum (rule strengths added, then one clip)")
     for block in blocks:
         lines += block
     lines += ["", "[Rules]", *rule_lines, ""]
@@ -195,10 +205,13 @@ def read_fis(path_or_text: str | Path) -> SystemSpec:
     if "System" not in sections:
         raise FuzzyInputError(f"{where}: no [System] section")
     system = keyvals(sections["System"])
-    for key, expected in (("AndMethod", "'min'"), ("ImpMethod", "'min'"), ("AggMethod", "'max'"),
-                          ("DefuzzMethod", "'centroid'")):
-        if system.get(key, expected) != expected:
-            raise FuzzyInputError(f"{where}: {key}={system[key]} is not supported (need {expected})")
+    for key, allowed in (("AndMethod", ("'min'", "'prod'")), ("ImpMethod", ("'min'",)),
+                         ("AggMethod", ("'max'", "'sum'")), ("DefuzzMethod", ("'centroid'",))):
+        if system.get(key, allowed[0]) not in allowed:
+            raise FuzzyInputError(f"{where}: {key}={system[key]} is not supported (need {' or '.join(allowed)})")
+    and_method = "product" if system.get("AndMethod") == "'prod'" else "min"
+    accumulation = "sum" if system.get("AggMethod") == "'sum'" else "max"
+    weights = set()
     variables = []
     renames = []
     n_inputs = int(system.get("NumInputs", "4"))
@@ -231,13 +244,14 @@ def read_fis(path_or_text: str | Path) -> SystemSpec:
             raise FuzzyInputError(f"{where}: inputs {names}, expected {INPUT_ORDER}")
     rules, seen = [], set()
     for line in sections.get("Rules", []):
-        m = re.fullmatch(r"([\d\s-]+),\s*([\d\s-]+?)\s*\(([\d.]+)\)\s*:\s*(\d)", line)
+        m = re.fullmatch(r"([\d\s-]+),\s*([\d\s-]+?)\s*\(([-+\d.eE]+)\)\s*:\s*(\d)", line)
         if not m:
             raise FuzzyInputError(f"{where}: cannot read rule {line!r}")
         ins = [int(v) for v in m.group(1).split()]
         out = int(m.group(2).split()[0])
-        if float(m.group(3)) != 1.0 or m.group(4) != "1" or any(v < 0 for v in ins):
-            raise FuzzyInputError(f"{where}: rule {line!r}: only weight 1, AND, no NOT are supported")
+        if m.group(4) != "1" or any(v < 0 for v in ins):
+            raise FuzzyInputError(f"{where}: rule {line!r}: only AND, no NOT are supported")
+        weights.add(float(m.group(3)))
         antecedents = []
         for var, rename, idx, orig in zip(inputs, renames, ins, sections_mf_names(sections, n_inputs)):
             if idx:
@@ -249,8 +263,11 @@ def read_fis(path_or_text: str | Path) -> SystemSpec:
             seen.add(key)
             rules.append(Rule(antecedents=tuple(antecedents), consequent=consequent))
     by_name = {v.name: v for v in inputs}
+    if len(weights) > 1:
+        raise FuzzyInputError(f"{where}: rules with different weights {sorted(weights)}: only one shared weight is supported")
     spec = SystemSpec(inputs=tuple(by_name[n] for n in INPUT_ORDER), output=output, rules=tuple(rules),
-                      no_rule_fired_tindex=float(system.get("%no-rule-fired", 0.0)))
+                      no_rule_fired_tindex=float(system.get("%no-rule-fired", 0.0)), and_method=and_method,
+                      accumulation=accumulation, rule_weight=weights.pop() if weights else 1.0)
     spec.validate()
     return spec
 
@@ -295,10 +312,14 @@ def write_fcl(spec: SystemSpec, reach_cm: float = 230.0, name: str = "touchabili
         lines.append(f"    TERM {term.name} := {pts};")
     lines += ["    METHOD : COG;", f"    DEFAULT := {_num(spec.no_rule_fired_tindex)};",
               f"    RANGE := ({_num(out.universe[0])} .. {_num(out.universe[1])});", "END_DEFUZZIFY", "",
-              "RULEBLOCK rules", "    AND : MIN;", "    ACT : MIN;", "    ACCU : MAX;"]
+              "RULEBLOCK rules", f"    AND : {'PROD' if spec.and_method == 'product' else 'MIN'};", "    ACT : MIN;",
+              f"    ACCU : {'BSUM' if spec.accumulation == 'sum' else 'MAX'};"]
+    if spec.accumulation == "sum":
+        lines.append("    (* BSUM = min(1, sum of the rules' strengths); with these weights no sum comes near 1 *)")
+    weight = "" if spec.rule_weight == 1.0 else f" WITH {_num(spec.rule_weight)}"
     for n, rule in enumerate(scaled.rules, start=1):
         cond = " AND ".join(f"{v} IS {t}" for v, t in rule.antecedents)
-        lines.append(f"    RULE {n} : IF {cond} THEN {OUTPUT_NAME} IS {rule.consequent};")
+        lines.append(f"    RULE {n} : IF {cond} THEN {OUTPUT_NAME} IS {rule.consequent}{weight};")
     lines += ["END_RULEBLOCK", "", "END_FUNCTION_BLOCK", ""]
     return "\n".join(lines)
 
@@ -337,13 +358,17 @@ def read_fcl(path_or_text: str | Path) -> SystemSpec:
     block = re.search(r"RULEBLOCK\s+\w+(.*?)END_RULEBLOCK", body, flags=re.S)
     if not block:
         raise FuzzyInputError(f"{where}: no RULEBLOCK")
-    for op, expected in (("AND", "MIN"), ("ACT", "MIN"), ("ACCU", "MAX")):
+    operators = {}
+    for op, allowed in (("AND", ("MIN", "PROD")), ("ACT", ("MIN",)), ("ACCU", ("MAX", "BSUM", "NSUM"))):
         m = re.search(rf"\b{op}\s*:\s*(\w+)", block.group(1))
-        if m and m.group(1).upper() != expected:
-            raise FuzzyInputError(f"{where}: {op} : {m.group(1)} not supported ({expected})")
-    rules = []
-    for cond, out_var, out_term in re.findall(r"RULE\s+\w+\s*:\s*IF\s+(.*?)\s+THEN\s+(\w+)\s+IS\s+(\w+)\s*;",
-                                              block.group(1), flags=re.S):
+        operators[op] = m.group(1).upper() if m else allowed[0]
+        if operators[op] not in allowed:
+            raise FuzzyInputError(f"{where}: {op} : {m.group(1)} not supported ({' or '.join(allowed)})")
+    rules, weights = [], set()
+    for cond, out_var, out_term, weight in re.findall(
+            r"RULE\s+\w+\s*:\s*IF\s+(.*?)\s+THEN\s+(\w+)\s+IS\s+(\w+)(?:\s+WITH\s+([-+\d.eE]+))?\s*;",
+            block.group(1), flags=re.S):
+        weights.add(float(weight) if weight else 1.0)
         if re.search(r"\bOR\b|\bNOT\b|\bWITH\b", cond):
             raise FuzzyInputError(f"{where}: rule '{cond}': only AND-ed antecedents are supported")
         ants = tuple(sorted(((v, t) for v, t in re.findall(r"(\w+)\s+IS\s+(\w+)", cond)),
@@ -353,8 +378,13 @@ def read_fcl(path_or_text: str | Path) -> SystemSpec:
         inputs = tuple(variables[n] for n in INPUT_ORDER)
     except KeyError as missing:
         raise FuzzyInputError(f"{where}: no FUZZIFY block for input {missing}")
+    if len(weights) > 1:
+        raise FuzzyInputError(f"{where}: rules with different weights {sorted(weights)}: only one shared weight is supported")
     spec = SystemSpec(inputs=inputs, output=variables["__output"], rules=tuple(rules),
-                      no_rule_fired_tindex=variables["__default"])
+                      no_rule_fired_tindex=variables["__default"],
+                      and_method="product" if operators["AND"] == "PROD" else "min",
+                      accumulation="max" if operators["ACCU"] == "MAX" else "sum",
+                      rule_weight=weights.pop() if weights else 1.0)
     spec.validate()
     return spec
 

@@ -1,8 +1,7 @@
 """The Mamdani system as plain data: variables, their terms (piecewise-linear membership functions) and rules.
 
-`load_spec(path)` reads the readable rule file (fuzzy/rules.toml); `spec_to_toml_dict` writes it back (the
-calibration script uses it). Every membership function is stored as a list of (x, membership) points, as IEC
-61131-7 FCL does: linear between points, the end values held beyond the first and last point. The rule file
+`load_spec(path)` reads the readable rule file (fuzzy/rules.toml; `python -m fuzzy.calibrate --write` writes it).
+Every membership function is stored as a list of (x, membership) points, as IEC 61131-7 FCL does: linear between points, the end values held beyond the first and last point. The rule file
 writes them as triangles, which is how the design is reasoned about:
 
 - `triangle = [a, b, c]`: 0 at a, 1 at b, 0 at c.
@@ -79,7 +78,13 @@ class Variable:
     def sampled(self) -> np.ndarray:
         """(samples, terms) membership table on the grid."""
         grid = self.grid()
-        return np.stack([t.sample(grid) for t in self.terms], axis=1)
+        table = np.stack([t.sample(grid) for t in self.terms], axis=1)
+        # A vertex written on the grid (94.8) and the grid point (948 * 0.1) differ in the last bit, which leaves
+        # memberships like 1e-14 at a foot. Harmless with full-height cuts, but the additive system's cuts are
+        # ~1e-9 (rule weights), where such a sliver over a whole grid step moves skfuzzy's centroid by ~1e-5 %.
+        table[np.abs(table) < SNAP] = 0.0
+        table[np.abs(table - 1.0) < SNAP] = 1.0
+        return table
 
 
 @dataclass(frozen=True)
@@ -94,6 +99,9 @@ class Rule:
 
 
 INPUT_ORDER = ("size", "distance", "orientation", "sv")
+SNAP = 1e-12   # sampled memberships this close to 0 or 1 are round-off of a vertex on the grid
+AND_METHODS = ("min", "product")
+ACCUMULATIONS = ("max", "sum")
 
 
 @dataclass(frozen=True)
@@ -103,6 +111,11 @@ class SystemSpec:
     rules: tuple[Rule, ...]
     no_rule_fired_tindex: float = 0.0
     meta: dict = field(default_factory=dict)      # name, paper, why texts, rule tables (for writing back)
+    # Inference operators (rules.toml [system]); the defaults are the classic min / max / 1 Mamdani system, so
+    # rule files without these keys (older exports, other tools' FIS/FCL) keep their meaning.
+    and_method: str = "min"        # "min" | "product"
+    accumulation: str = "max"      # "max" | "sum" (how rules concluding one output set combine)
+    rule_weight: float = 1.0       # every rule's weight: its strength is multiplied by it before the clip
 
     def input(self, name: str) -> Variable:
         for v in self.inputs:
@@ -125,6 +138,12 @@ class SystemSpec:
                 xs = [p[0] for p in term.points]
                 if any(b <= a for a, b in zip(xs, xs[1:])):
                     raise FuzzyInputError(f"{var.name}.{term.name}: points must have increasing x: {term.points}")
+        if self.and_method not in AND_METHODS:
+            raise FuzzyInputError(f"and_method must be one of {AND_METHODS}, got {self.and_method!r}")
+        if self.accumulation not in ACCUMULATIONS:
+            raise FuzzyInputError(f"accumulation must be one of {ACCUMULATIONS}, got {self.accumulation!r}")
+        if not (np.isfinite(self.rule_weight) and 0 < self.rule_weight <= 1):
+            raise FuzzyInputError(f"rule_weight must lie in (0, 1], got {self.rule_weight!r}")
         if not self.rules:
             raise FuzzyInputError("the system has no rules")
         for rule in self.rules:
@@ -213,7 +232,10 @@ def spec_from_toml_dict(data: dict) -> SystemSpec:
         rules.append(Rule(antecedents=tuple(entry["if"].items()), consequent=entry["then"], why=entry.get("why", "")))
     system = data.get("system", {})
     spec = SystemSpec(inputs=inputs, output=output, rules=tuple(rules),
-                      no_rule_fired_tindex=float(system.get("no_rule_fired_tindex", 0.0)), meta=data)
+                      no_rule_fired_tindex=float(system.get("no_rule_fired_tindex", 0.0)), meta=data,
+                      and_method=str(system.get("and_method", "min")),
+                      accumulation=str(system.get("accumulation", "max")),
+                      rule_weight=float(system.get("rule_weight", 1.0)))
     spec.validate()
     return spec
 

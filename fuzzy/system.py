@@ -9,6 +9,8 @@ Edges, defined once here:
   reason "beyond reach"), because clipping the distance would score a rock at twice the reach as one at the edge.
 - an input outside its universe (other than that): clipped to it, with a `FuzzyInputWarning`.
 - NaN, inf, or a negative size / distance / SV: `FuzzyInputError` naming the target (id or index) and the field.
+- inference operators: the rule file's [system] and_method / accumulation / rule_weight (the shipped file: product,
+  sum and 1e-9, the additive model, which makes the index monotone; see rules.toml's why_operators).
 - no rule fired (every term's strength 0, which the shipped rule base cannot produce but an imported one can):
   TIndex = the rule file's `no_rule_fired_tindex` (0 %), a warning, and reason "no rule fired" — what MATLAB's
   evalfis does, where scikit-fuzzy would raise or drop the output.
@@ -188,14 +190,24 @@ def build_control_system(spec: SystemSpec):
     table = spec.output.sampled()
     for k, term in enumerate(spec.output.terms):
         out[term.name] = table[:, k]
+    # skfuzzy calls accumulation_method(new, current) for each further rule concluding a set; implication (clip)
+    # and aggregation (max) are fixed in skfuzzy.
+    out.accumulation_method = accumulation_sum if spec.accumulation == "sum" else np.fmax
+    and_func = np.multiply if spec.and_method == "product" else np.fmin
     rules = []
     for n, rule in enumerate(spec.rules):
         antecedent = None
         for var, term in rule.antecedents:
             t = variables[var][term]
             antecedent = t if antecedent is None else antecedent & t
-        rules.append(ctrl.Rule(antecedent, out[rule.consequent], label=f"rule{n + 1}"))
+        consequent = out[rule.consequent] if spec.rule_weight == 1.0 else out[rule.consequent] % spec.rule_weight
+        rules.append(ctrl.Rule(antecedent, consequent, label=f"rule{n + 1}", and_func=and_func))
     return ctrl.ControlSystem(rules)
+
+
+def accumulation_sum(new, current):
+    """Sum accumulation (the additive model); with the shipped 1e-9 weights the sums stay far below the clip."""
+    return np.add(new, current)
 
 
 @lru_cache(maxsize=1)

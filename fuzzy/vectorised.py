@@ -4,14 +4,16 @@ It reproduces skfuzzy's arithmetic, not an idealised Mamdani system:
 
 1. Fuzzification: `interp_membership` on each variable's universe grid, i.e. linear interpolation of the
    *sampled* membership function (a peak between two grid points is never reached).
-2. Rules: AND = fmin; a term's firing strength is the max (fmax accumulation) over the rules that conclude it.
+2. Rules: AND = fmin or product (the rule file's and_method); a term's firing strength is the max (accumulation
+   "max") or the sum (accumulation "sum") over the rules that conclude it, times the rule weight (skfuzzy
+   multiplies each rule's strength by its weight before accumulating; the weights are equal here).
 3. Implication = min (clip), aggregation = max, and `defuzz(..., 'centroid')`. skfuzzy first adds to the output
    grid the points where each term's sampled function crosses its own cut level (`_interp_universe_fast`), then
    integrates the piecewise-linear interpolant of the aggregate through those points exactly (trapezoids: the
    result is the integral of x*mu over the integral of mu of that interpolant).
 
 For an output partition of triangles whose vertices sit on the output grid and where only neighbours overlap
-(the shipped design), that integral has a closed form: the exact integral of max_k min(c_k, tri_k), corrected on
+(the shipped design: seven equal triangles that do not overlap at all), that integral has a closed form: the exact integral of max_k min(c_k, tri_k), corrected on
 the one grid segment around each neighbour crossing where skfuzzy's interpolant is the chord instead of the max.
 `_centroid_closed_form` computes it for whole batches; `_centroid_on_grid` is the direct (slow, general) port used
 for any other output partition.
@@ -145,22 +147,26 @@ class VectorisedSystem:
         mu = [table.fuzzify(np.asarray(v, dtype=np.float64)) for table, v in zip(self.inputs, x)]
         n = len(x[0])
         c = np.zeros((self.n_out, n))
+        combine = np.multiply if self.spec.and_method == "product" else np.minimum
+        accumulate = np.add if self.spec.accumulation == "sum" else np.maximum
         for g in self.groups:
             if g.product_terms is not None:
                 w = None
                 for j, (var, subset) in enumerate(zip(g.variables, g.product_terms)):
                     m = mu[var][subset]
                     m = m.reshape((1,) * j + (len(subset),) + (1,) * (len(g.variables) - j - 1) + (n,))
-                    w = m if w is None else np.minimum(w, m)
+                    w = m if w is None else combine(w, m)
                 w = w.reshape(-1, n)
             else:
                 w = mu[g.variables[0]][g.term_index[0]]
                 for var, idx in zip(g.variables[1:], g.term_index[1:]):
-                    np.minimum(w, mu[var][idx], out=w)
+                    combine(w, mu[var][idx], out=w)
             for k, rows in g.rows_by_consequent:
                 acc = c[k]
                 for r in rows:   # row by row: far faster than maximum.reduceat along axis 0
-                    np.maximum(acc, w[r], out=acc)
+                    accumulate(acc, w[r], out=acc)
+        if self.spec.rule_weight != 1.0:
+            c *= self.spec.rule_weight
         return c
 
     def defuzzify(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -206,9 +212,11 @@ def _centroid_closed_form(c: np.ndarray, tris: np.ndarray, grid: np.ndarray) -> 
     for k, (l, p, r) in enumerate(tris):
         # A triangle clipped at c is the triangle less its cap, a similar triangle of height u = 1 - c whose
         # base runs from l + c(p - l) to r - c(r - p).
-        u2 = (1.0 - c[k]) ** 2
-        area += 0.5 * (r - l) * (1.0 - u2)
-        moment += (r - l) / 6.0 * ((l + p + r) - u2 * ((l + p + r) + c[k] * (2.0 * p - l - r)))
+        # 1 - u^2 written as c(2 - c): the shipped cuts are ~1e-9 (rule weights), where 1 - u^2 would lose 7 digits.
+        ck = c[k]
+        u2 = (1.0 - ck) ** 2
+        area += 0.5 * (r - l) * ck * (2.0 - ck)
+        moment += (r - l) / 6.0 * ck * ((l + p + r) * (2.0 - ck) - u2 * (2.0 * p - l - r))
     for k in range(len(tris) - 1):
         _, pk, rk = tris[k]
         lk1, pk1, _ = tris[k + 1]

@@ -94,14 +94,16 @@ def rule_firing_figure(fis, inputs: dict, reach_cm: float = 230.0):
     values = [np.array([float(inputs[name])]) for name in ("size", "distance", "orientation", "sv")]
     clipped = [np.clip(v, *var.universe) for v, var in zip(values, spec.inputs)]
     memberships = {var.name: var.sampled() for var in spec.inputs}
+    product = spec.and_method == "product"
     strengths = []
     for n, rule in enumerate(spec.rules, start=1):
         w = 1.0
         for v, t in rule.antecedents:
             var = spec.input(v)
             i = var.term_index(t)
-            w = min(w, float(np.interp(clipped[("size", "distance", "orientation", "sv").index(v)][0], var.grid(),
-                                       memberships[v][:, i])))
+            mu = float(np.interp(clipped[("size", "distance", "orientation", "sv").index(v)][0], var.grid(),
+                                 memberships[v][:, i]))
+            w = w * mu if product else min(w, mu)
         strengths.append((n, rule, w))
     fired = [s for s in strengths if s[2] > 0]
     cuts = compiled.firing(clipped)[:, 0]
@@ -113,18 +115,25 @@ def rule_firing_figure(fis, inputs: dict, reach_cm: float = 230.0):
     top.set_yticks(range(len(fired)), labels, fontsize=7)
     top.invert_yaxis()
     top.set_xlim(0, 1)
-    top.set_xlabel("firing strength (min of the memberships)")
+    top.set_xlabel(f"firing strength ({'product' if product else 'min'} of the memberships)")
     shown = ", ".join(f"{k} = {float(inputs[k]):g}" for k in ("size", "distance", "orientation", "sv"))
     top.set_title(f"Rules fired for {shown} (reach {reach_cm:g} cm):\n{len(fired)} of {len(spec.rules)}",
                   fontsize=9)
     grid = spec.output.grid()
     table = spec.output.sampled()
     aggregate = np.zeros_like(grid)
+    additive = spec.rule_weight != 1.0 and spec.accumulation == "sum"
+    if additive:
+        # The real cuts are the summed strengths times the tiny rule weight: drawn as each set's share of the
+        # largest, which has the same centroid (equal, non-overlapping sets: the strength-weighted mean of centres).
+        cuts = cuts / max(float(cuts.max()), np.finfo(float).tiny)
     for k, term in enumerate(spec.output.terms):
         bottom.plot(grid, table[:, k], color="0.75", linewidth=0.8)
         clipped_term = np.minimum(cuts[k], table[:, k])
         aggregate = np.maximum(aggregate, clipped_term)
-    bottom.fill_between(grid, aggregate, color="tab:blue", alpha=0.45, label="aggregated output")
+    bottom.fill_between(grid, aggregate, color="tab:blue", alpha=0.45,
+                        label="output sets scaled by their summed rule strengths (additive model)" if additive
+                        else "aggregated output")
     bottom.axvline(tindex, color="tab:red", linewidth=2, label=f"centroid: TIndex {tindex:.1f} %")
     bottom.set_xlim(0, 100)
     bottom.set_ylim(0, 1.05)

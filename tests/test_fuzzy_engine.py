@@ -64,15 +64,49 @@ def test_vectorised_equals_skfuzzy_one_at_a_time_other_reach(fis):
         assert abs(sim.output["tindex"] - ours[i]) < 1e-6
 
 
+def test_control_system_uses_the_rule_files_operators(fis, control_230):
+    """Product AND, sum accumulation and the shared small weight reach scikit-fuzzy (rules.toml [system])."""
+    assert (fis.spec.and_method, fis.spec.accumulation) == ("product", "sum")
+    assert 0 < fis.spec.rule_weight <= 1e-6
+    rules = list(control_230.rules)
+    assert all(r.and_func is np.multiply for r in rules)
+    assert all(c.weight == fis.spec.rule_weight for r in rules for c in r.consequent)
+    out = next(control_230.consequents)
+    assert out.accumulation_method(np.array([0.25]), np.array([0.5]))[0] == 0.75
+
+
+def test_index_is_the_additive_model(fis):
+    """TIndex = sum_k s_k c_k / sum_k s_k (s_k: summed product strengths of the rules concluding set k, c_k its
+    centre), computed here from the sampled memberships alone; the clip's h(2-h) leaves ~1e-4 points."""
+    spec = fis.scaled_spec(230.0)
+    x = random_inputs(500, 230.0, seed=5)
+    centres = np.array([t.triangle[1] for t in spec.output.terms])
+    mu = {v.name: [np.interp(xi, v.grid(), v.sampled()[:, k]) for k in range(len(v.terms))]
+          for v, xi in zip(spec.inputs, x)}
+    s = np.zeros((len(centres), len(x[0])))
+    for rule in spec.rules:
+        w = np.ones(len(x[0]))
+        for v, t in rule.antecedents:
+            w = w * mu[v][spec.input(v).term_index(t)]
+        s[spec.output.term_index(rule.consequent)] += w
+    additive = (s * centres[:, None]).sum(0) / s.sum(0)
+    assert np.max(np.abs(fis.evaluate(*x, reach_cm=230.0) - additive)) < 1e-3
+
+
 def test_closed_form_equals_the_grid_port_on_random_cuts(fis):
     system = fis.compiled(230.0)
     rng = np.random.default_rng(3)
     cuts = rng.uniform(0, 1, (7, 400)) * (rng.uniform(size=(7, 400)) < 0.6)
     cuts[:, :5] = [[1e-9], [0.5], [0.5], [1.0], [0.0], [1e-3], [1.0]]
+    cuts[:, 5:10] *= 1e-6     # the shipped cuts: strengths times the 1e-6 rule weight
     cuts = cuts[:, cuts.max(axis=0) > 0]
     a, _ = _centroid_closed_form(cuts, system.triangles, system.out_grid)
     b, _ = _centroid_on_grid(cuts, system.out_grid, system.out_sampled)
-    assert np.max(np.abs(a - b)) < 1e-9
+    tiny = np.zeros(cuts.shape[1], dtype=bool)
+    tiny[5:10] = True
+    assert np.max(np.abs(a - b)[~tiny]) < 1e-9
+    # tiny cuts: the grid port places each cut crossing to ulp(x) ~ 1e-14, as skfuzzy does (see why_rule_weight)
+    assert np.max(np.abs(a - b)[tiny]) < 1e-7
 
 
 def test_scalar_and_array_shapes(fis):

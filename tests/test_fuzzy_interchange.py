@@ -44,33 +44,54 @@ def test_round_trip_gives_identical_outputs(fis, tmp_path, fmt):
 def test_fis_is_matlab_shaped(fis):
     text = write_fis(fis.spec, reach_cm=100.0)
     assert text.startswith("[System]\nName='touchability'\nType='mamdani'")
-    assert "DefuzzMethod='centroid'" in text and "ImpMethod='min'" in text and "AggMethod='max'" in text
+    # the shipped operators: product AND, sum accumulation, one small weight on every rule
+    for token in ("DefuzzMethod='centroid'", "ImpMethod='min'", "AndMethod='prod'", "AggMethod='sum'",
+                  "% touchability-accumulation: strength-sum"):
+        assert token in text
     assert "Range=[0 100]" in text          # distance in cm for a 1 m arm
-    assert "MF2='GOOD_neg':'trimf',[-37.5 -22.5 0]" in text
+    good = next(t for t in fis.spec.input("orientation").terms if t.name == "GOOD").triangle
+    assert f"MF2='GOOD_neg':'trimf',[{-good[2]:g} {-good[1]:g} 0]" in text
     rules = text.split("[Rules]\n")[1].strip().splitlines()
     # each rule on a two-sided orientation set is written for both signs
     assert len(rules) == 2 + 4 * 3 * (1 + 2 * 5)
-    assert all(r.endswith("(1) : 1") for r in rules)
+    assert all(r.endswith(f"({fis.spec.rule_weight:g}) : 1") for r in rules)
 
 
 def test_fcl_is_an_iec_function_block(fis):
     text = write_fcl(fis.spec)
     for token in ("FUNCTION_BLOCK touchability", "VAR_INPUT", "FUZZIFY orientation", "DEFUZZIFY tindex",
-                  "METHOD : COG;", "ACCU : MAX;", "END_FUNCTION_BLOCK",
-                  "RULE 73 : IF size IS SMALL THEN tindex IS VERYLOW;"):
+                  "METHOD : COG;", "AND : PROD;", "ACCU : BSUM;", "END_FUNCTION_BLOCK",
+                  f"RULE 73 : IF size IS SMALL THEN tindex IS VERYLOW WITH {fis.spec.rule_weight:g};"):
         assert token in text
     assert text.count("RULE ") == 74
 
 
 def test_bad_files_are_clear_errors(tmp_path):
     bad = tmp_path / "x.fis"
-    bad.write_text("[System]\nName='x'\nAndMethod='prod'\n")
+    bad.write_text("[System]\nName='x'\nAndMethod='bounded'\n")
     with pytest.raises(FuzzyInputError, match="AndMethod"):
         read_fis(bad)
     bad = tmp_path / "x.fcl"
     bad.write_text("FUNCTION_BLOCK x\nEND_FUNCTION_BLOCK\n")
     with pytest.raises(FuzzyInputError):
         read_fcl(bad)
+
+
+def test_old_kind_files_keep_their_operators(fis):
+    """A min / max / weight-1 system (what files without operator lines mean) reads back as such, and the
+    shipped operators survive both formats."""
+    from dataclasses import replace
+
+    classic = replace(fis.spec, and_method="min", accumulation="max", rule_weight=1.0)
+    for back in (read_fis(write_fis(classic)), read_fcl(write_fcl(classic))):
+        assert (back.and_method, back.accumulation, back.rule_weight) == ("min", "max", 1.0)
+    for back in (read_fis(write_fis(fis.spec)), read_fcl(write_fcl(fis.spec))):
+        assert (back.and_method, back.accumulation, back.rule_weight) == ("product", "sum", fis.spec.rule_weight)
+    old_fcl = write_fcl(classic).replace("    AND : MIN;\n", "").replace("    ACCU : MAX;\n", "")
+    assert read_fcl(old_fcl).accumulation == "max"
+    mixed = write_fis(fis.spec).replace(f"({fis.spec.rule_weight:g}) : 1", "(0.5) : 1", 1)
+    with pytest.raises(FuzzyInputError, match="weights"):
+        read_fis(mixed)
 
 
 def test_cli_export_import_convert_evaluate(tmp_path, capsys, fis):

@@ -1,4 +1,4 @@
-"""Property tests of the shipped system (hypothesis; about 12,000 examples in all, vectorised evaluator).
+"""Property tests of the shipped system (hypothesis; 13,500 examples in all, vectorised evaluator).
 
 Each monotonicity example evaluates a whole sorted sweep of one input with the others drawn, so one example
 checks many ordered pairs.
@@ -21,12 +21,9 @@ ORIENT = st.floats(-90.0, 90.0)
 SV = st.floats(0.0, 9999.0)
 SV_INFORMATIVE = st.floats(0.0, 160.0)
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow])
-# The largest fall of the index along a sweep of an input that should never lower it, measured on the shipped
-# design over 120,000 random sweeps (points of TIndex). A min-max-centroid system whose rule base is not "smooth" (SMALL and
-# LOW conclude VERYLOW next to cells concluding VERYHIGH) cannot be monotone everywhere (Van Broekhoven & De
-# Baets, IEEE TFS 2009); these bounds keep the defect from growing, and the strict tests below record it.
-MONOTONE_SLACK = {"sv": 14.5, "size": 4.5, "orientation": 13.5}   # measured 13.8, 3.6, 12.8
-
+# The shipped system is additive (product AND, sum accumulation, tiny equal rule weights; see rules.toml's
+# why_monotonicity for the proof): the index is monotone up to floating-point round-off.
+MONOTONE_TOLERANCE = 1e-6   # points of TIndex
 
 def tindex(size, distance_frac, orientation, sv, reach):
     return FIS.evaluate(size, np.asarray(distance_frac) * reach, orientation, sv, reach_cm=reach)
@@ -72,60 +69,60 @@ def test_symmetric_in_orientation(size, d, o, sv, reach):
     assert abs(a - b) <= 1e-9
 
 
-def largest_drop(name, size, d, o, sv, reach, n=41):
-    """The largest fall of the index along a sorted sweep of one input (orientation: a rise with |angle|):
-    max over i < j of t_i - t_j, 0 for a monotone sweep."""
-    values = {"sv": np.linspace(0, 160, n), "size": np.linspace(0, 1200, n), "orientation": np.linspace(0, 90, n)}
+def largest_drop(name, size, d, o, sv, reach, n=81):
+    """The largest fall of the index along a sorted sweep of one input (orientation and distance: a rise as they
+    grow): max over i < j of t_i - t_j, 0 for a monotone sweep. Each sweep also holds the sets' breakpoints."""
+    values = {"sv": np.linspace(0, 160, n), "size": np.linspace(0, 1600, n), "orientation": np.linspace(0, 90, n),
+              "distance": np.linspace(0, 1, n)}
     args = {"size": size, "d": d, "o": o, "sv": sv}
-    key = {"sv": "sv", "size": "size", "orientation": "o"}[name]
+    key = {"sv": "sv", "size": "size", "orientation": "o", "distance": "d"}[name]
     args[key] = values[name]
     t = tindex(args["size"], args["d"], args["o"], args["sv"], reach)
-    if name == "orientation":
+    if name in ("orientation", "distance"):
         t = -t
     return float(np.max(np.maximum.accumulate(t) - t))
 
 
 @settings(max_examples=1500, **SETTINGS)
 @given(size=SIZE, d=st.floats(0.0, 1.0), o=ORIENT, reach=REACHES)
-def test_sv_never_lowers_it_beyond_the_measured_slack(size, d, o, reach):
-    assert largest_drop("sv", size, d, o, None, reach) <= MONOTONE_SLACK["sv"]
+def test_non_decreasing_in_sv(size, d, o, reach):
+    assert largest_drop("sv", size, d, o, None, reach) <= MONOTONE_TOLERANCE
 
 
 @settings(max_examples=1500, **SETTINGS)
 @given(d=st.floats(0.0, 1.0), o=ORIENT, sv=SV_INFORMATIVE, reach=REACHES)
-def test_size_never_lowers_it_beyond_the_measured_slack(d, o, sv, reach):
-    assert largest_drop("size", None, d, o, sv, reach) <= MONOTONE_SLACK["size"]
+def test_non_decreasing_in_size(d, o, sv, reach):
+    assert largest_drop("size", None, d, o, sv, reach) <= MONOTONE_TOLERANCE
 
 
 @settings(max_examples=1500, **SETTINGS)
 @given(size=SIZE, d=st.floats(0.0, 1.0), sv=SV_INFORMATIVE, reach=REACHES)
-def test_turning_away_never_raises_it_beyond_the_measured_slack(size, d, sv, reach):
-    assert largest_drop("orientation", size, d, None, sv, reach) <= MONOTONE_SLACK["orientation"]
+def test_non_increasing_in_abs_orientation(size, d, sv, reach):
+    assert largest_drop("orientation", size, d, None, sv, reach) <= MONOTONE_TOLERANCE
 
 
-STRICT = pytest.mark.xfail(strict=True, reason="min-max-centroid with a non-smooth rule base is not monotone "
-                                                 "everywhere (see MONOTONE_SLACK); a known, measured defect")
+@settings(max_examples=1000, **SETTINGS)
+@given(size=SIZE, o=ORIENT, sv=SV_INFORMATIVE, reach=REACHES)
+def test_non_increasing_in_distance(size, o, sv, reach):
+    assert largest_drop("distance", size, None, o, sv, reach) <= MONOTONE_TOLERANCE
 
 
-@STRICT
-@settings(max_examples=300, **SETTINGS)
-@given(size=SIZE, d=st.floats(0.0, 1.0), o=ORIENT, reach=REACHES)
-def test_strictly_non_decreasing_in_sv(size, d, o, reach):
-    assert largest_drop("sv", size, d, o, None, reach) <= 1e-9
-
-
-@STRICT
-@settings(max_examples=300, **SETTINGS)
-@given(d=st.floats(0.0, 1.0), o=ORIENT, sv=SV_INFORMATIVE, reach=REACHES)
-def test_strictly_non_decreasing_in_size(d, o, sv, reach):
-    assert largest_drop("size", None, d, o, sv, reach) <= 1e-9
-
-
-@STRICT
-@settings(max_examples=300, **SETTINGS)
-@given(size=SIZE, d=st.floats(0.0, 1.0), sv=SV_INFORMATIVE, reach=REACHES)
-def test_strictly_non_increasing_in_abs_orientation(size, d, sv, reach):
-    assert largest_drop("orientation", size, d, None, sv, reach) <= 1e-9
+@settings(max_examples=500, **SETTINGS)
+@given(size=SIZE, d=st.floats(0.0, 1.0), o=ORIENT, sv=SV_INFORMATIVE, reach=REACHES,
+       which=st.sampled_from(["sv", "size", "orientation", "distance"]), step=st.floats(1e-6, 1.0))
+def test_monotone_on_tiny_steps(size, d, o, sv, reach, which, step):
+    """Pairs a hair apart, where a grid sweep would step over a local dip."""
+    a = {"size": size, "d": d, "o": abs(o), "sv": sv}
+    b = dict(a)
+    key = {"sv": "sv", "size": "size", "orientation": "o", "distance": "d"}[which]
+    scale = {"sv": 160.0, "size": 1600.0, "orientation": 90.0, "distance": 1.0}[which]
+    b[key] = min(a[key] + step * scale * 1e-3, {"sv": 9999.0, "size": 2500.0, "orientation": 90.0, "distance": 1.0}[which])
+    ta = float(tindex(a["size"], a["d"], a["o"], a["sv"], reach))
+    tb = float(tindex(b["size"], b["d"], b["o"], b["sv"], reach))
+    if which in ("sv", "size"):
+        assert tb >= ta - MONOTONE_TOLERANCE
+    else:
+        assert tb <= ta + MONOTONE_TOLERANCE
 
 
 def test_rule_tables_are_ordered():

@@ -93,7 +93,8 @@ class Import:
             t = float(fis.evaluate(*self.evaluate, reach_cm=self.reach_cm))
             print(f"{t:.4f}")
             return 0
-        print(f"{self.file}: {len(spec.inputs)} inputs, 1 output, {len(spec.rules)} rules")
+        print(f"{self.file}: {len(spec.inputs)} inputs, 1 output, {len(spec.rules)} rules "
+              f"(AND {spec.and_method}, accumulation {spec.accumulation}, rule weight {spec.rule_weight:g})")
         for var in (*spec.inputs, spec.output):
             scale = " (x reach)" if var.scale == "reach" else ""
             print(f"  {var.name}: [{var.universe[0]:g}, {var.universe[1]:g}]{scale}, {var.samples} samples, "
