@@ -572,12 +572,15 @@ def segment_rocks(
         mask[inner] = binary_fill_holes(own[inner]) & ((local_labels[inner] == 0) | own[inner])
         if refine_with_image:
             mask = _refine_with_image(mask, rec.left[window], (local_labels == 0) | own, ring=_REFINE_RING)
+        pixel_count = int(mask.sum())
+        if pixel_count < min_pixels:  # too small whatever its 3-D cluster: skip the clustering
+            dropped_small += 1
+            continue
         inside = mask & valid[window]
         if main_cluster_only:
             inside = _main_cluster(inside, points[window], rec.intrinsics.fx, depth[window])
         rock_points = points[window][inside]
-        pixel_count = int(mask.sum())
-        if pixel_count < min_pixels or len(rock_points) < 3:
+        if len(rock_points) < 3:
             dropped_small += 1
             continue
         extent = np.ptp(ground.in_plane(rock_points), axis=0).max()
