@@ -10,7 +10,7 @@ Edges, defined once here:
 - an input outside its universe (other than that): clipped to it, with a `FuzzyInputWarning`.
 - NaN, inf, or a negative size / distance / SV: `FuzzyInputError` naming the target (id or index) and the field.
 - inference operators: the rule file's [system] and_method / accumulation / rule_weight (the shipped file: product,
-  sum and 1e-9, the additive model, which makes the index monotone; see rules.toml's why_operators).
+  sum and 1e-6, the additive model, which makes the index monotone; see rules.toml's why_operators).
 - no rule fired (every term's strength 0, which the shipped rule base cannot produce but an imported one can):
   TIndex = the rule file's `no_rule_fired_tindex` (0 %), a warning, and reason "no rule fired" — what MATLAB's
   evalfis does, where scikit-fuzzy would raise or drop the output.
@@ -206,7 +206,7 @@ def build_control_system(spec: SystemSpec):
 
 
 def accumulation_sum(new, current):
-    """Sum accumulation (the additive model); with the shipped 1e-9 weights the sums stay far below the clip."""
+    """Sum accumulation (the additive model); with the shipped 1e-6 weights the sums stay far below the clip."""
     return np.add(new, current)
 
 

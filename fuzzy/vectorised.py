@@ -1,4 +1,5 @@
-"""A NumPy evaluator of the Mamdani system that equals scikit-fuzzy's `ControlSystemSimulation` (to ~1e-12).
+"""A NumPy evaluator of the Mamdani system that equals scikit-fuzzy's `ControlSystemSimulation` (to ~1e-8 points at the
+shipped 1e-6 rule weights, where skfuzzy's own round-off dominates; ~1e-12 with full-height cuts).
 
 It reproduces skfuzzy's arithmetic, not an idealised Mamdani system:
 
