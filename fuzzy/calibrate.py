@@ -26,13 +26,16 @@ default "central,edge" is the paper's central idea, that a high SV widens the re
 The search starts from the rule tables of the rule file given (--rules) and a fixed starting point (START below),
 and is deterministic for a given --seed.
 
-The shipped fuzzy/rules.toml came from two runs (about 5 minutes each on one core):
+How the shipped fuzzy/rules.toml was made (about 5 minutes a run on one core). From the hand-designed, ordered
+min-max tables (`git show d5077ab:fuzzy/rules.toml`) three exploratory runs chained, each starting from the tables
+the one before wrote: --semantics none (max error 1.83), central (1.08), central,edge (1.06); then one run
 
-    git show d5077ab:fuzzy/rules.toml > /tmp/hand.toml          # the hand-designed, ordered min-max tables
-    python -m fuzzy.calibrate --rules /tmp/hand.toml --semantics central --write --out /tmp/step1.toml
-    python -m fuzzy.calibrate --rules /tmp/step1.toml --write     # central,edge; writes fuzzy/rules.toml
+    python -m fuzzy.calibrate --rules fuzzy/rules.toml --warm-start --write
 
-(one run with central,edge from the hand tables stalled near 2.05 points: the search is local).
+from that result, which wrote the shipped file. The exploratory runs used earlier states of this script that
+differ only in penalty entries that were always zero, yet they changed the floating-point path of the search:
+rerunning the chain with this version went another way (none 2.1, central 1.90, then stalled near 2.1). The
+search is local and path dependent; the warm-started run above is the reproducible step.
 """
 from __future__ import annotations
 
@@ -458,6 +461,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--write", action="store_true", help="write the calibrated rule file")
     parser.add_argument("--sweeps", type=int, default=6, help="passes of the discrete rule-table search")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--warm-start", action="store_true",
+                        help="start the fit from the numbers of --rules instead of START")
     parser.add_argument("--no-search", action="store_true",
                         help="take the numbers and tables of --rules as they are (re-render, re-check)")
     parser.add_argument("--min-spacing", type=float, default=5.0, help="between output centres, %%")
@@ -477,7 +482,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.no_search:
         params = read_params(args.rules)
     else:
-        table, z = search(table, START.copy(), X, Y, args.sweeps, args.seed, log=lambda s: print(s, flush=True))
+        z0 = np.concatenate(read_params(args.rules)) if args.warm_start else START.copy()
+        table, z = search(table, z0, X, Y, args.sweeps, args.seed, log=lambda s: print(s, flush=True))
         params = rounded(z)
     flat = np.concatenate(params)
     t = additive(np.r_[flat[:5], flat[5:8], flat[8:13], flat[13:20], flat[20:25]], table, *X)
