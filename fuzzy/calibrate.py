@@ -28,14 +28,17 @@ and is deterministic for a given --seed.
 
 How the shipped fuzzy/rules.toml was made (about 5 minutes a run on one core). From the hand-designed, ordered
 min-max tables (`git show d5077ab:fuzzy/rules.toml`) three exploratory runs chained, each starting from the tables
-the one before wrote: --semantics none (max error 1.83), central (1.08), central,edge (1.06); then one run
+the one before wrote: --semantics none (max error 1.83), central (1.08), central,edge (1.06), all with the output
+centres at least 5 points apart, which packed five centres between 56 and 72 %. The lead then raised the spacing to
+8 points (now the default) and ran, from that 1.06 file,
 
-    python -m fuzzy.calibrate --rules fuzzy/rules.toml --warm-start --write
+    python -m fuzzy.calibrate --rules fuzzy/rules.toml --warm-start --min-spacing 8 --write
 
-from that result, which wrote the shipped file. The exploratory runs used earlier states of this script that
+which wrote the shipped file (max error 1.19; centres 10.7, 36.1, 49.1, 57.1, 65.1, 77.4, 97.6). The exploratory runs used earlier states of this script that
 differ only in penalty entries that were always zero, yet they changed the floating-point path of the search:
 rerunning the chain with this version went another way (none 2.1, central 1.90, then stalled near 2.1). The
-search is local and path dependent; the warm-started run above is the reproducible step.
+search is local and path dependent, and the shipped file is not its fixed point either: a further warm-started run
+from it lowered the error again (1.10 after one sweep, not taken). Nothing here runs at run time.
 """
 from __future__ import annotations
 
@@ -57,7 +60,7 @@ DIST = ("NEAR", "MEDIUM", "FAR")
 BLOCKS = (("BIG", "HIGH"), ("BIG", "MEDIUM"), ("MEDIUM", "HIGH"), ("MEDIUM", "MEDIUM"))
 HALF_WIDTH = 1.0      # of every output triangle, %
 RULE_WEIGHT = 1e-6    # every rule's (see why_rule_weight in the rendered file)
-MIN_SPACING = 5.0     # between neighbouring output centres, %
+MIN_SPACING = 8.0     # between neighbouring output centres, %: keeps the seven sets apart on the 0..100 scale
 USE_SEMANTICS = ("central", "edge")
 SECTORS = ((15, 30), (30, 45), (45, 60), (60, 75), (75, 90))
 # Starting point: size (s0, s1, m0, m1, m2), distance (3), SV (l0, l1, v0, v1, v2), centres (7), orientation (5).
@@ -465,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="start the fit from the numbers of --rules instead of START")
     parser.add_argument("--no-search", action="store_true",
                         help="take the numbers and tables of --rules as they are (re-render, re-check)")
-    parser.add_argument("--min-spacing", type=float, default=5.0, help="between output centres, %%")
+    parser.add_argument("--min-spacing", type=float, default=MIN_SPACING, help="between output centres, %%")
     parser.add_argument("--semantics", default="central,edge",
                         help="comma-separated SEMANTICS keys to enforce (default: central,edge; 'none' for none)")
     args = parser.parse_args(argv)
