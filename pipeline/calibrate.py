@@ -16,20 +16,16 @@ import cv2
 import numpy as np
 
 from pipeline.errors import PipelineError
+from pipeline.rectify import StereoCalibration
 
 
 @dataclass
-class StereoCalibrationResult:
-    K1: np.ndarray
-    D1: np.ndarray
-    K2: np.ndarray
-    D2: np.ndarray
-    R: np.ndarray
-    T: np.ndarray
-    image_size: tuple[int, int]
-    rms_px: float
+class StereoCalibrationResult(StereoCalibration):
+    """A calibration made here: the camera pair (see pipeline.rectify.StereoCalibration) and how it was made."""
+
+    rms_px: float = float("nan")
     """Stereo RMS reprojection error over both images of every used pair, pixels."""
-    used: list[tuple[Path, Path]]
+    used: list[tuple[Path, Path]] = field(default_factory=list)
     skipped: list[tuple[Path, Path, str]] = field(default_factory=list)
     """Pairs not used, with the reason (board not found in one image, size differs)."""
 
@@ -91,7 +87,8 @@ def calibrate_stereo(left_images: list[Path], right_images: list[Path], board: t
     rms, K1, D1, K2, D2, R, T, _E, _F = cv2.stereoCalibrate(
         object_points, corners_left, corners_right, K1, D1, K2, D2, size,
         criteria=criteria, flags=cv2.CALIB_USE_INTRINSIC_GUESS)
-    return StereoCalibrationResult(K1, D1, K2, D2, R, T.reshape(3, 1), size, float(rms), used, skipped)
+    return StereoCalibrationResult(K1=K1, D1=D1, K2=K2, D2=D2, R=R, T=T.reshape(3, 1), image_size=size,
+                                   rms_px=float(rms), used=used, skipped=skipped)
 
 
 def write_calibration(path: str | Path, result: StereoCalibrationResult) -> None:
