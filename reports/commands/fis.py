@@ -39,18 +39,8 @@ class Export:
     """Rule file to export instead of the shipped fuzzy/rules.toml (.toml, .fis or .fcl)."""
 
     def run(self) -> int:
-        from fuzzy.interchange import write_fcl, write_fis
-
         _check_reach(self.reach_cm, "fis export")
-        spec = _system(self.rules).spec
-        text = write_fis(spec, self.reach_cm) if self.format == "fis" else write_fcl(spec, self.reach_cm)
-        if self.output is None:
-            sys.stdout.write(text)
-        else:
-            from reports.atomic import write_text
-
-            write_text(self.output, text)
-            print(f"touchability: wrote {self.output}", file=sys.stderr)
+        _write_spec(_system(self.rules).spec, self.format, self.reach_cm, self.output)
         return 0
 
 
@@ -72,7 +62,6 @@ class Import:
 
     def run(self) -> int:
         from fuzzy import FuzzyInputError, TouchabilitySystem
-        from fuzzy.interchange import write_fcl, write_fis
 
         _check_reach(self.reach_cm, "fis import")
         if not self.file.is_file():
@@ -80,14 +69,7 @@ class Import:
         fis = TouchabilitySystem.load(self.file)
         spec = fis.spec
         if self.convert_to:
-            text = write_fis(spec, self.reach_cm) if self.convert_to == "fis" else write_fcl(spec, self.reach_cm)
-            if self.output is None:
-                sys.stdout.write(text)
-            else:
-                from reports.atomic import write_text
-
-                write_text(self.output, text)
-                print(f"touchability: wrote {self.output}", file=sys.stderr)
+            _write_spec(spec, self.convert_to, self.reach_cm, self.output)
             return 0
         if self.evaluate is not None:
             t = float(fis.evaluate(*self.evaluate, reach_cm=self.reach_cm))
@@ -133,3 +115,17 @@ class Plot:
 Fis = (Annotated[Export, tyro.conf.subcommand("export", description=Export.__doc__)]
        | Annotated[Import, tyro.conf.subcommand("import", description=Import.__doc__)]
        | Annotated[Plot, tyro.conf.subcommand("plot", description=Plot.__doc__)])
+
+
+def _write_spec(spec, format: str, reach_cm: float, output: Path | None) -> None:
+    """The system as MATLAB .fis or IEC 61131-7 FCL text, to `output` (atomically) or standard output."""
+    from fuzzy.interchange import write_fcl, write_fis
+
+    text = write_fis(spec, reach_cm) if format == "fis" else write_fcl(spec, reach_cm)
+    if output is None:
+        sys.stdout.write(text)
+        return
+    from reports.atomic import write_text
+
+    write_text(output, text)
+    print(f"touchability: wrote {output}", file=sys.stderr)
