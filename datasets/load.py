@@ -154,14 +154,21 @@ def rigid_transform_problem(matrix: np.ndarray, tolerance: float = 1e-4) -> str 
     return None
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def read_document(path: Path, kind: str = "TOML") -> Any:
+    """A TOML or JSON file, parsed; a DatasetError naming the file if it cannot be read or parsed."""
+    parse, syntax_error = (tomllib.loads, tomllib.TOMLDecodeError) if kind == "TOML" else (json.loads, json.JSONDecodeError)
     try:
-        with path.open("rb") as handle:
-            return tomllib.load(handle)
-    except OSError as error:
-        raise DatasetError(path, None, f"cannot read ({error.strerror or error})") from None
-    except tomllib.TOMLDecodeError as error:
-        raise DatasetError(path, None, f"not valid TOML: {error}") from None
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as error:
+        raise DatasetError(path, None, f"cannot read ({getattr(error, 'strerror', None) or error})") from None
+    try:
+        return parse(text)
+    except syntax_error as error:
+        raise DatasetError(path, None, f"not valid {kind}: {error}") from None
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    return read_document(path, "TOML")
 
 
 def _intrinsics(reader: _Reader, camera: dict, *, required: bool) -> Intrinsics | None:
@@ -245,12 +252,7 @@ def _arm(reader: _Reader) -> ArmConfig | None:
 
 
 def _truth_rocks(path: Path, image_size: tuple[int, int]) -> tuple[TruthRock, ...]:
-    try:
-        document = json.loads(path.read_text())
-    except OSError as error:
-        raise DatasetError(path, None, f"cannot read ({error.strerror or error})") from None
-    except json.JSONDecodeError as error:
-        raise DatasetError(path, None, f"not valid JSON: {error}") from None
+    document = read_document(path, "JSON")
     rocks = document.get("rocks") if isinstance(document, dict) else None
     if not isinstance(rocks, list):
         raise DatasetError(path, "rocks", "missing, or not a list")

@@ -23,7 +23,6 @@ import math
 import os
 import shutil
 import tempfile
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +30,7 @@ import numpy as np
 
 from datasets.colmap_text import KnownView, write_colmap_text_model
 from datasets.errors import DatasetError
+from datasets.load import read_document
 from datasets.pfm import write_pfm
 
 SV_RANGE = (20, 130)
@@ -680,12 +680,7 @@ def _dataset_toml(spec, scene, T_arm_from_camera, T_arm_from_world, image_names,
 def read_scene_list(path: str | Path) -> list[SceneSpec]:
     """datasets/scenes.toml: [[scene]] tables with name, seed and optional reach_m, views, rocks, width, height."""
     path = Path(path)
-    try:
-        document = tomllib.loads(path.read_text())
-    except OSError as error:
-        raise DatasetError(path, None, f"cannot read ({error.strerror or error})") from None
-    except tomllib.TOMLDecodeError as error:
-        raise DatasetError(path, None, f"not valid TOML: {error}") from None
+    document = read_document(path, "TOML")
     entries = document.get("scene")
     if not isinstance(entries, list) or not entries:
         raise DatasetError(path, "[[scene]]", "missing: list the scenes as [[scene]] tables")
