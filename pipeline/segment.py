@@ -31,6 +31,8 @@ The recipe (every choice is a keyword of `segment_rocks`):
    which matters for its footprint. Holes in a rock mask (pixels without an estimate) are filled.
    Finally each mask is snapped to the image's colour edges with GrabCut (`refine_with_image`): dense
    disparity bleeds a rock's depth onto the ground around it (foreground fattening), the image edge does not.
+   GrabCut may take pixels away and may add pixels without a 3-D estimate, but never pixels measured as ground
+   (at most the low threshold high): a rock-coloured patch of ground beside a rock is not part of it.
    A rock's points are the largest 3-D DBSCAN cluster of its mask's points (`main_cluster_only`): mask-edge
    pixels that took the background's depth lie apart from the rock and would stretch its footprint.
 7. **Shadows.** A shadow is dark ground: in 3-D it lies on the ground, so the height test removes it (test).
@@ -176,6 +178,8 @@ class RockSegment:
     """Highest point above the local ground."""
     bbox: tuple[int, int, int, int] | None = None
     """(row0, row1, col0, col1): the mask lies in mask[row0:row1, col0:col1]."""
+    measured: np.ndarray | None = None
+    """(N,) bool: the point's disparity was measured, not filled (Reconstruction.measured); None: all were."""
 
 
 @dataclass
@@ -571,7 +575,15 @@ def segment_rocks(
         mask = np.zeros(own.shape, dtype=bool)
         mask[inner] = binary_fill_holes(own[inner]) & ((local_labels[inner] == 0) | own[inner])
         if refine_with_image:
-            mask = _refine_with_image(mask, rec.left[window], (local_labels == 0) | own, ring=_REFINE_RING)
+            # GrabCut may move the edge onto pixels with no 3-D estimate, never onto pixels measured as ground
+            # (no higher than the low threshold, like the rock base of step 6): a colour edge inside the ground
+            # (a rock-coloured patch beside the rock) is not the rock's outline. Measured on the shipped
+            # rendered scenes (exact disparity): without this, GrabCut added 130-450 ground pixels to some
+            # rocks and widened their footprint by up to 2.7 cm; letting it add measured ground within 1 or 2
+            # px of the mask (a rock's lowest rim) cost the dense footprint-area error 2.3-2.6 points (median).
+            on_ground = used[window] & ~weak[window]
+            mask = _refine_with_image(mask, rec.left[window], ((local_labels == 0) | own) & ~on_ground,
+                                      ring=_REFINE_RING)
         pixel_count = int(mask.sum())
         if pixel_count < min_pixels:  # too small whatever its 3-D cluster: skip the clustering
             dropped_small += 1
@@ -603,6 +615,7 @@ def segment_rocks(
             touches_border=touches, pixel_count=pixel_count,
             height_m=rock_height,
             bbox=(wy0 + int(rows[0]), wy0 + int(rows[-1]) + 1, wx0 + int(cols[0]), wx0 + int(cols[-1]) + 1),
+            measured=rec.measured[window][inside] if rec.measured is not None else None,
         ))
         first_pixel.append((wy0 + int(rows[0])) * w + wx0 + int(np.argmax(mask[rows[0]])))
     if dropped_small:
