@@ -93,4 +93,4 @@ def reconstruct_stereo(dataset: Dataset, say: Callable[[str], None]) -> Reconstr
     return Reconstruction(
         dataset=dataset, left=left, right=right, intrinsics=intrinsics, baseline_m=float(baseline), doffs=doffs,
         disparity=result.disparity, points_camera=points, T_arm_from_camera=T_arm, approximate=approximate,
-        notes=notes, left_from_dataset_H=H, confidence=result.confidence)
+        notes=notes, left_from_dataset_H=H, confidence=result.confidence, measured=result.measured)

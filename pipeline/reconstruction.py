@@ -40,6 +40,9 @@ class Reconstruction:
     """3x3 homography taking the dataset's left-image pixels to `left` pixels; None means identity."""
     confidence: np.ndarray | None = None
     """float32 (H, W) 0..1 of the disparity: > 0.5 measured (left-right consistent), <= 0.5 filled; None: unknown."""
+    measured: np.ndarray | None = None
+    """bool (H, W): the disparity was measured (left and right matchers agree), not filled by the WLS filter;
+    None: every estimate counts as measured (an exact disparity such as a rendered scene's truth)."""
     cloud_points: np.ndarray | None = None
     """(N, 3) float32 fused multi-view points in the `left` camera frame (multi-view only; None for a pair)."""
     cloud_colors: np.ndarray | None = None

@@ -6,8 +6,8 @@ length x width, the paper's "bounding area"), its height, and its volume centroi
 
 A single stereo camera sees only the front and the top of a rock. Projecting the visible points onto the ground
 gives a footprint that is short along the viewing direction (the back flank is hidden), and the mean of the
-visible surface points sits too high and too close to the camera. `cloud_size` completes the hidden side
-for the centroid (and, on request, for the footprint):
+visible surface points sits too high and too close to the camera. `cloud_size` completes the hidden side,
+for the centroid (step 1) and for the footprint (step 2), each in the way that measured best for it:
 
 1. **Hidden side by symmetry, carved by free space.** The points are cut into slices along the (horizontal)
    viewing direction. In each slice the rock is taken as symmetric about its highest point (its ridge; for an
@@ -20,19 +20,28 @@ for the centroid (and, on request, for the footprint):
    there: the centroid's distance error median was 0.29 cm on exact disparity, 0.45 cm on dense; carving the
    points themselves: 0.15 and 0.22 cm.)
    Without a camera position (`camera_arm_m=None`) nothing is completed.
-2. **Footprint.** `cv2.minAreaRect` of the visible points projected on the local ground plane (the ground
-   model's tangent plane under the rock). Each point is a pixel centre, so the outline lies half a pixel further
-   out on every side: both sides grow by `pixel_size_m` (the pixel's footprint at the rock's range, z / f).
-   The completed hidden side of step 1 is NOT used for the footprint by default (`complete_footprint=False`),
-   a choice made on measurement: on the shipped rendered scenes (exact disparity, 30 rocks >= 400 px) the
-   visible points give a footprint-area |error| median of 8 % (signed -6 %, p90 21 %) while the completed one
-   gives 15 % (signed +15 %, p90 46 %): the rendered rocks are tilted and clipped, their ridge is seldom over
-   their centre, and the reflection overshoots. The completion does halve the centroid's error (step 4).
-   Also measured and not kept: a rear edge from the occlusion shadow (per image column, the rock's back lies
-   between its topmost visible point and the first visible ground above it in the image; the front slope
-   mirrored about the column's highest point, clipped to that interval) gave |error| median 25 % (signed
-   +25 %, p90 64 %) on exact disparity and 65 % on dense; a fixed fraction of that interval overshoots too
-   (0.3: +18 % exact, +63 % dense): the minimum-area rectangle takes the farthest column's estimate.
+2. **Footprint.** `cv2.minAreaRect` of the outline on the local ground plane (the ground model's tangent plane
+   under the rock): the visible points projected on it, plus the hidden back flank's foot (`_hidden_back`).
+   Where the reconstruction says which disparities were measured and which filled (`measured`), only measured
+   points make the outline: a filled pixel beside a rock (an occlusion) takes the rock's depth and widens it
+   (dense SGBM on the shipped scenes: the outline of all points, completed with the true back, overshoots the
+   truth by 6.2 % median; of the measured points by 2.8 %). Each point is a pixel centre, so the outline lies
+   half a pixel further out on every side: both sides grow by `pixel_size_m` (the pixel's footprint, z / f).
+   **The hidden back.** Per slice along the (horizontal) viewing direction, the farthest visible point T is
+   where the camera's ray grazes the rock; the hidden flank beyond T is taken as the circle that is tangent to
+   that ray at T (slope = the ray's depression angle theta) and whose top is level with the slice's highest
+   point H: radius rho = (H - h_T) / (1 - cos theta), i.e. the curvature the visible profile has between its
+   top and T. The flank ends where that circle turns vertical (the outline, rho (1 - sin theta) beyond T) or
+   meets the ground, whichever comes first, and never beyond the point where the grazing ray meets the ground
+   (the camera sees the ground there). A running median over three slices keeps one slice's noise out of the
+   rectangle, which takes the farthest slice. For an upright ellipsoid of revolution this is exact; the
+   shipped rocks are tilted, bumped and cut. Measured before this choice (exact disparity, 32 rocks >= 400 px,
+   footprint-area |error| median / p90 / signed median): visible points only 14.1 % / 22.6 % / -13.7 %;
+   mirrored about each slice's ridge 8.4 % / 31 % / +7.7 % (the ridge of the rendered rocks lies behind the
+   middle of their footprint in 24 of 32, so the mirror overshoots); a central reflection of the front outline
+   through an ellipse fitted to it or through the midpoint of the lateral extremes 12 % / 46 % and 10 % / 16 %;
+   a fixed fraction of the grazing ray's run to the ground 3.9-5.8 % median depending on the fraction (not
+   kept: the fraction would be fitted to these scenes); this circle 4.4 % / 9.7 % / -2.8 %.
 3. **Height** = 99th percentile of the height above the local ground (robust to a stray point).
 4. **Centroid** = volume centroid of the exposed solid, taken as a height field: the points are binned on a
    ground grid (cell ~ 1/50 of the rock, >= 3 mm), each cell holds the highest point over it, holes inside the
@@ -41,6 +50,7 @@ for the centroid (and, on request, for the footprint):
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,6 +94,45 @@ def _mirror_about_ridge(ab: np.ndarray, view: np.ndarray, h: np.ndarray, slices:
     return (mirrored_s[:, None] * view + t[near][:, None] * across), h[near]
 
 
+def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h: float, view: np.ndarray,
+                 slices: int = 16, min_points: int = 5) -> np.ndarray:
+    """The foot of the hidden back flank, one ground point (2,) per slice across the viewing direction: the
+    grazing-circle continuation of the module docstring (step 2). Empty (0, 2) when nothing can be said."""
+    across = np.array([-view[1], view[0]])
+    s, t = ab @ view, ab @ across
+    camera_s, camera_t = float(camera_ab @ view), float(camera_ab @ across)
+    width = max(float(np.ptp(t)) / slices, 1e-3)
+    index = np.floor((t - t.min()) / width).astype(int)
+    feet, runs = [], []
+    for k in range(index.max() + 1):
+        members = np.flatnonzero(index == k)
+        if len(members) < min_points:
+            continue
+        last = members[np.argmax(s[members])]
+        s_t = s[last]
+        h_t = float(h[last])
+        top = float(h[members].max())
+        theta = math.atan2(camera_h - h_t, math.hypot(s_t - camera_s, t[last] - camera_t))
+        if theta < math.radians(2.0):  # a camera level with the rock sees nothing of its back
+            continue
+        rho = max(top - h_t, 0.0) / (1.0 - math.cos(theta))
+        centre_s, centre_h = s_t - rho * math.sin(theta), h_t - rho * math.cos(theta)
+        if centre_h >= 0:
+            run = centre_s + rho - s_t
+        else:
+            run = centre_s + math.sqrt(max(rho**2 - centre_h**2, 0.0)) - s_t
+        run = min(max(run, 0.0), h_t / math.tan(theta))
+        feet.append((s_t, t[last]))
+        runs.append(run)
+    if not feet:
+        return np.zeros((0, 2))
+    runs = np.asarray(runs)
+    padded = np.r_[runs[:1], runs, runs[-1:]]
+    runs = np.median(np.stack([padded[:-2], padded[1:-1], padded[2:]]), axis=0)
+    feet = np.asarray(feet)
+    return (feet[:, 0] + runs)[:, None] * view + feet[:, 1][:, None] * across
+
+
 def seen_through_test(points_camera: np.ndarray, T_arm_from_camera: np.ndarray, intrinsics,
                       tolerance_m: float = 0.01):
     """A callable for `cloud_size(seen_through=...)`: for arm-frame points (N, 3), True where the left camera
@@ -109,19 +158,21 @@ def seen_through_test(points_camera: np.ndarray, T_arm_from_camera: np.ndarray, 
 
 
 def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_hidden: bool = True,
-               pixel_size_m: float = 0.0, seen_through=None, complete_footprint: bool = False) -> CloudSize:
+               pixel_size_m: float = 0.0, seen_through=None, measured=None) -> CloudSize:
     """Size one rock from its points (N, 3) in the ground model's frame; see the module docstring.
 
     camera_arm_m: the left camera's centre (arm frame), which tells which side is hidden; None: no completion.
     pixel_size_m: a pixel's footprint at the rock's range (z / f), added to both sides (0: none).
     seen_through: optional free-space test (see `seen_through_test`) that carves the completed side.
-    complete_footprint: let the completed side widen the footprint too (default: the centroid only).
+    measured: optional (N,) bool, the points whose disparity was measured (not filled): the footprint's outline
+    uses only those (when at least 20 points and 30 % of them are; otherwise all points).
     """
     import cv2
     from scipy.ndimage import binary_fill_holes, distance_transform_edt
 
     points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
-    points = points[np.isfinite(points).all(axis=1)]
+    finite = np.isfinite(points).all(axis=1)
+    points = points[finite]
     if len(points) < 3:
         raise ValueError(f"cloud_size needs at least 3 finite points, got {len(points)}")
     reference = np.median(points, axis=0)
@@ -134,13 +185,23 @@ def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_h
     ab = (points - origin) @ frame.T
     h = np.clip(ground.height(points), 0.0, None)
 
+    use = np.ones(len(points), dtype=bool)
+    if measured is not None:
+        flags = np.asarray(measured, dtype=bool).reshape(-1)[finite]
+        if flags.sum() >= max(20, 0.3 * len(flags)):
+            use = flags
+    outline_points = ab[use]
+
     completed = False
-    n_visible = len(ab)
     if complete_hidden and camera_arm_m is not None and h.max() > 0:
-        camera_ab = (np.asarray(camera_arm_m, dtype=np.float64) - origin) @ frame.T
-        view = ab.mean(axis=0) - camera_ab
+        camera = np.asarray(camera_arm_m, dtype=np.float64)
+        camera_ab = (camera - origin) @ frame.T
+        camera_h = float((camera - origin) @ normal)
+        view = ab[use].mean(axis=0) - camera_ab
         if np.linalg.norm(view) > 1e-9:
-            hidden_ab, hidden_h = _mirror_about_ridge(ab, view / np.linalg.norm(view), h)
+            view = view / np.linalg.norm(view)
+            outline_points = np.r_[outline_points, _hidden_back(ab[use], h[use], camera_ab, camera_h, view)]
+            hidden_ab, hidden_h = _mirror_about_ridge(ab, view, h)
             if seen_through is not None and len(hidden_ab):
                 # Free-space carving: a completed point the camera sees past (its view ray passes the point at
                 # its height and ends farther away, on the ground behind the rock) is not rock. Tested at the
@@ -152,9 +213,6 @@ def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_h
             ab, h = np.r_[ab, hidden_ab], np.r_[h, hidden_h]
             completed = True
 
-    # The footprint uses the completed side only when asked: on the rendered rocks (tilted, irregular) the
-    # symmetric completion overshoots more than the visible points fall short (module docstring).
-    outline_points = ab if complete_footprint else ab[:n_visible]
     rect = cv2.minAreaRect(outline_points.astype(np.float32))
     sides = sorted(rect[1], reverse=True)
     # The points are pixel centres: the outermost ones lie half a pixel inside the outline on each side.

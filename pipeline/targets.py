@@ -128,7 +128,7 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
         depth = depth[np.isfinite(depth)]
         pixel_size = float(np.median(depth)) / rec.intrinsics.fx if len(depth) else 0.0
         cloud = cloud_size(rock.points_arm, segmentation.ground, camera_arm_m=camera_arm, pixel_size_m=pixel_size,
-                           seen_through=seen_through)
+                           seen_through=seen_through, measured=rock.measured)
         if has_arm:
             centroid = cloud.centroid_arm_m
             dist, orient = distance_cm(centroid), orientation_deg(centroid)

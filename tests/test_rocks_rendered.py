@@ -52,8 +52,6 @@ def test_distance_and_orientation_errors_on_exact_disparity(exact):
     assert _cloud(exact)["orientation_error_deg_median"] <= 1.0
 
 
-@pytest.mark.xfail(strict=True, reason="not met: measured footprint-area |error| median 8.6 %, p90 21 % "
-                                        "(visible points only: the hidden back flank is missing)")
 def test_footprint_area_error_on_exact_disparity(exact):
     assert _cloud(exact)["area_abs_rel_error_median"] <= 0.05
     assert _cloud(exact)["area_abs_rel_error_p90"] <= 0.15
@@ -78,8 +76,9 @@ def test_recall_on_the_dense_reconstruction(dense):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="not met on dense SGBM: measured footprint-area |error| median 8.0 %, "
-                                        "p90 26 %")
+@pytest.mark.xfail(strict=True, reason="not met on dense SGBM: measured footprint-area |error| median 9.4 %, "
+                                        "p90 24.6 % (3.9 % / 9.3 % on exact disparity: the rock outlines and "
+                                        "grazing points of dense SGBM are a few mm off at 1-4 m)")
 def test_footprint_area_error_on_the_dense_reconstruction(dense):
     assert _cloud(dense)["area_abs_rel_error_median"] <= 0.05
     assert _cloud(dense)["area_abs_rel_error_p90"] <= 0.15
