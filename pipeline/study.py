@@ -159,12 +159,16 @@ def truth_reconstruction(dataset):
     )
 
 
-def evaluate_scene(targets, labels: np.ndarray, truth, min_visible_px: int = 400) -> dict:
+def evaluate_scene(targets, labels: np.ndarray, truth, min_visible_px: int = 400,
+                   seen_by_right: np.ndarray | None = None) -> dict:
     """Detection and sizing against a rendered scene's truth.
 
     Truth rocks with at least `min_visible_px` pixels in `labels` are the ones that must be found (recall).
     A target is a true detection when it matches any truth rock (by label overlap, `match_by_labels`), so a
     found rock smaller than the cut is not a false positive; precision = true detections / targets.
+    seen_by_right: optional (H, W) bool, the left pixels whose true match lies inside the right image; then
+    `recall_stereo` counts only the rocks with >= min_visible_px such pixels (a rock, or the part of it, that
+    only the left camera sees cannot be measured by stereo at all), beside `recall` over all.
     Returns recall, precision, counts and the study rows of the matched rocks with >= min_visible_px pixels.
     """
     truth_by_id = {int(t.id): t for t in truth}
@@ -172,6 +176,12 @@ def evaluate_scene(targets, labels: np.ndarray, truth, min_visible_px: int = 400
     required = {rid for rid in truth_by_id if visible[rid] >= min_visible_px}
     matches = match_by_labels([t.mask for t in targets], labels)
     found = {label for label in matches.values() if label in required}
+    if seen_by_right is not None:
+        both = np.bincount(labels[seen_by_right].ravel(), minlength=len(visible))
+        required_stereo = {rid for rid in required if both[rid] >= min_visible_px}
+    else:
+        required_stereo = required
+    found_stereo = found & required_stereo
     rows = []
     for index, label in sorted(matches.items()):
         if label in required:
@@ -182,6 +192,9 @@ def evaluate_scene(targets, labels: np.ndarray, truth, min_visible_px: int = 400
         "truth_rocks": len(required), "targets": len(targets), "found": len(found),
         "true_detections": len(matches),
         "recall": len(found) / len(required) if required else None,
+        "truth_rocks_stereo": len(required_stereo), "found_stereo": len(found_stereo),
+        "recall_stereo": len(found_stereo) / len(required_stereo) if required_stereo else None,
+        "outside_right": sorted(required - required_stereo),
         "precision": len(matches) / len(targets) if targets else None,
         "missed": sorted(required - found),
         "false_targets": [int(targets[i].id) for i in range(len(targets)) if i not in matches],
@@ -234,7 +247,7 @@ def evaluate_rendered(datasets, *, true_disparity: bool, min_visible_px: int = 4
         targets = measure_targets(rec, segmentation)
         seconds["measure"] += time.perf_counter() - started
         labels = _read_labels(dataset.labels)
-        result = evaluate_scene(targets, labels, dataset.truth, min_visible_px)
+        result = evaluate_scene(targets, labels, dataset.truth, min_visible_px, _seen_by_right(dataset))
         for row in result["rows"]:
             row["scene"] = dataset.name
         rows += result["rows"]
@@ -245,12 +258,23 @@ def evaluate_rendered(datasets, *, true_disparity: bool, min_visible_px: int = 4
     return {
         "scenes": scenes,
         "recall": sum(s["found"] for s in scenes) / required if required else None,
+        "recall_stereo": (sum(s["found_stereo"] for s in scenes) / sum(s["truth_rocks_stereo"] for s in scenes)
+                          if sum(s["truth_rocks_stereo"] for s in scenes) else None),
         "precision": sum(s["true_detections"] for s in scenes) / measured if measured else None,
         "study": sizing_study(rows),
         "rows": rows,
         "seconds": seconds,
         "rocks": measured,
     }
+
+
+def _seen_by_right(dataset) -> np.ndarray:
+    """The left pixels whose true match (disparity_true.pfm) lies inside the right image: u - d >= 0."""
+    from datasets import read_pfm
+
+    disparity = read_pfm(dataset.disparity_true)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(disparity) & (np.arange(disparity.shape[1])[None, :] - disparity >= 0)
 
 
 def _read_labels(path) -> np.ndarray:

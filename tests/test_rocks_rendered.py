@@ -68,11 +68,20 @@ def test_precision_on_the_dense_reconstruction(dense):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="not met on dense SGBM: measured recall 90.9 % (bench-stereo-a rock 2 lies "
-                                        "outside the right image's view, rock 4 is 2.7 cm tall; rover-stereo-b "
-                                        "rock 3 leans on rock 2 and is merged with it)")
+@pytest.mark.xfail(strict=True, reason="not met on dense SGBM over every rock the left camera sees: measured "
+                                        "recall 90.9 % (30 of 33): bench-stereo-a rocks 2 and 4 lie (mostly) "
+                                        "outside the right image's view, so stereo cannot measure them; "
+                                        "rover-stereo-b rock 3 leans on rock 2 and is merged with it")
 def test_recall_on_the_dense_reconstruction(dense):
     assert dense["recall"] >= 0.95, dense["scenes"]
+
+
+@pytest.mark.slow
+def test_recall_on_the_dense_reconstruction_over_rocks_both_cameras_see(dense):
+    """The same bound over the rocks with >= 400 left pixels whose true match lies inside the right image (a
+    rock only the left camera sees has no disparity to measure); measured 96.8 % (30 of 31)."""
+    assert dense["recall_stereo"] >= 0.95, dense["scenes"]
+    assert all(s["found_stereo"] <= s["truth_rocks_stereo"] <= s["truth_rocks"] for s in dense["scenes"])
 
 
 @pytest.mark.slow

@@ -69,3 +69,26 @@ def test_match_by_centroid_is_one_to_one_within_a_radius():
     measured = np.array([[0.02, 1, 0], [0.48, 1.01, 0], [1, 1, 0]], dtype=float)
     assert match_by_centroid(measured, truth, max_distance_m=0.1) == {0: 0, 1: 1}
     assert match_by_centroid(np.zeros((0, 3)), truth) == {}
+
+
+def test_recall_over_rocks_both_cameras_see_leaves_out_what_only_the_left_camera_sees():
+    """Rock 1 is found; rock 2 (not found) lies where only the left camera sees: `recall` counts it, the stereo
+    recall does not; a target on rock 1 is a true detection either way."""
+    from types import SimpleNamespace
+
+    from pipeline.study import evaluate_scene
+
+    labels = np.zeros((40, 80), dtype=np.uint16)
+    labels[5:30, 40:70] = 1  # 750 px, seen by both cameras
+    labels[5:30, 2:22] = 2  # 500 px, in the left image's first columns
+    seen_by_right = np.ones(labels.shape, dtype=bool)
+    seen_by_right[:, :25] = False
+    truth = [SimpleNamespace(id=k, footprint_area_m2=0.01, centroid_arm_m=[0.0, 1.0, -0.5]) for k in (1, 2)]
+    target = SimpleNamespace(mask=labels == 1, id=1, size_five_point_cm2=90.0, distance_five_point_cm=112.0,
+                             orientation_five_point_deg=0.0, size_cloud_cm2=95.0, distance_cm=111.0,
+                             orientation_deg=0.0, pixel_count=750)
+    result = evaluate_scene([target], labels, truth, min_visible_px=400, seen_by_right=seen_by_right)
+    assert result["recall"] == 0.5 and result["recall_stereo"] == 1.0
+    assert result["outside_right"] == [2] and result["precision"] == 1.0
+    without = evaluate_scene([target], labels, truth, min_visible_px=400)
+    assert without["recall_stereo"] == without["recall"] == 0.5

@@ -24,11 +24,13 @@ ROOT = Path(__file__).resolve().parents[2]
 def _summary(result: dict) -> dict:
     methods = result["study"]["methods"]
     return {
-        "recall": result["recall"], "precision": result["precision"], "rocks_scored": result["study"]["n_rocks"],
+        "recall": result["recall"], "recall_stereo": result["recall_stereo"], "precision": result["precision"],
+        "rocks_scored": result["study"]["n_rocks"],
         "cloud": methods["cloud"]["all"], "five_point": methods["five_point"]["all"],
         "by_size": {m: methods[m]["by_size"] for m in methods},
         "by_range": {m: methods[m]["by_range"] for m in methods},
-        "scenes": [{k: s[k] for k in ("scene", "recall", "precision", "missed", "false_targets")}
+        "scenes": [{k: s[k] for k in ("scene", "recall", "recall_stereo", "precision", "missed", "outside_right",
+                                      "false_targets")}
                    for s in result["scenes"]],
     }
 
