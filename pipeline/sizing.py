@@ -34,14 +34,20 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    top and T. The flank ends where that circle turns vertical (the outline, rho (1 - sin theta) beyond T) or
    meets the ground, whichever comes first, and never beyond the point where the grazing ray meets the ground
    (the camera sees the ground there). A running median over three slices keeps one slice's noise out of the
-   rectangle, which takes the farthest slice. For an upright ellipsoid of revolution this is exact; the
-   shipped rocks are tilted, bumped and cut. Measured before this choice (exact disparity, 32 rocks >= 400 px,
+   rectangle, which takes the farthest slice. For a sphere, buried or not, this is exact (tests: within 2 %,
+   the rest is perspective); for a dome flatter than a sphere the top is curved less than the flank and the
+   back comes out short (synthetic ellipsoids 1.4-1.75 : 1, 30 % sunk: area -5 to -10 % at 1024 px, still
+   better than the visible points' -19 to -24 %); the shipped rendered rocks are tilted, bumped and cut.
+   Measured before this choice (exact disparity, 32 rocks >= 400 px, the masks of `segment_rocks`,
    footprint-area |error| median / p90 / signed median): visible points only 14.1 % / 22.6 % / -13.7 %;
    mirrored about each slice's ridge 8.4 % / 31 % / +7.7 % (the ridge of the rendered rocks lies behind the
    middle of their footprint in 24 of 32, so the mirror overshoots); a central reflection of the front outline
    through an ellipse fitted to it or through the midpoint of the lateral extremes 12 % / 46 % and 10 % / 16 %;
    a fixed fraction of the grazing ray's run to the ground 3.9-5.8 % median depending on the fraction (not
-   kept: the fraction would be fitted to these scenes); this circle 4.4 % / 9.7 % / -2.8 %.
+   kept: the fraction would be fitted to these scenes); a circle fitted to the slice's profile behind its top
+   9.0 % / 21 %; a free ellipsoid fitted to the visible points 19-66 % median (unconstrained behind);
+   this circle 3.9 % / 9.3 % / -2.5 % (dense SGBM: 9.4 % / 24.6 %, where the outline of the measured points
+   completed with the true back would give 2.8 % / 12 %: the grazing points are what dense stereo gets worst).
 3. **Height** = 99th percentile of the height above the local ground (robust to a stray point).
 4. **Centroid** = volume centroid of the exposed solid, taken as a height field: the points are binned on a
    ground grid (cell ~ 1/50 of the rock, >= 3 mm), each cell holds the highest point over it, holes inside the
