@@ -23,6 +23,14 @@ def depth_from_disparity(disparity: np.ndarray, fx: float, baseline_m: float, do
     return depth.astype(np.float32)
 
 
+def match_inside_right(disparity: np.ndarray) -> np.ndarray:
+    """bool (H, W): the left pixels whose match u - d lies inside the right image (finite disparity, u - d >= 0).
+    Elsewhere the right camera did not see the point: a disparity there was only padded or extrapolated."""
+    disparity = np.asarray(disparity)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(disparity) & (np.arange(disparity.shape[1])[None, :] - disparity >= 0)
+
+
 def points_from_disparity(disparity: np.ndarray, intrinsics: Intrinsics, baseline_m: float, doffs: float = 0.0,
                           max_depth_m: float | None = None) -> np.ndarray:
     """float32 (H, W, 3) points in the left-camera frame; NaN where there is no estimate (or beyond max_depth_m)."""

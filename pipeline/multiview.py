@@ -360,7 +360,8 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
         dataset=dataset, left=pair.left_image, right=pair.right_image, intrinsics=pair.intrinsics,
         baseline_m=pair.baseline, doffs=0.0, disparity=result.disparity, points_camera=points_camera,
         T_arm_from_camera=T_arm, approximate=False, notes=notes, left_from_dataset_H=pair.H_left,
-        confidence=result.confidence, measured=result.measured, cloud_points=fused_rect.astype(np.float32), cloud_colors=colors,
+        confidence=result.confidence, measured=result.measured, cloud_points=fused_rect.astype(np.float32),
+        cloud_colors=colors,
         T_world_from_camera=T_world_from_rect)
 
 

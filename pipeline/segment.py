@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.cloud import match_inside_right
 from pipeline.reconstruction import Reconstruction
 
 
@@ -483,8 +484,7 @@ def segment_rocks(
             and rec.disparity.shape == (h, w):
         # A left pixel whose match would fall left of the right image's first column cannot have been
         # measured (only padded or extrapolated): not evidence of anything.
-        with np.errstate(invalid="ignore"):
-            unseen = valid & (np.arange(w)[None, :] - rec.disparity < 0)
+        unseen = valid & ~match_inside_right(rec.disparity)
         if unseen.any():
             notes.append(f"{int(unseen.sum())} pixels whose match would lie outside the right image ignored")
             valid &= ~unseen

@@ -43,7 +43,7 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    mirrored about each slice's ridge 8.4 % / 31 % / +7.7 % (the ridge of the rendered rocks lies behind the
    middle of their footprint in 24 of 32, so the mirror overshoots); a central reflection of the front outline
    through an ellipse fitted to it or through the midpoint of the lateral extremes 12 % / 46 % and 10 % / 16 %;
-   a fixed fraction of the grazing ray's run to the ground 3.9-5.8 % median depending on the fraction (not
+   a fixed fraction of the grazing ray's run to the ground 3.9-8.8 % median for fractions 0.1-0.3 (not
    kept: the fraction would be fitted to these scenes); a circle fitted to the slice's profile behind its top
    9.0 % / 21 %; a free ellipsoid fitted to the visible points 19-66 % median (unconstrained behind);
    this circle 3.9 % / 9.3 % / -2.5 % (dense SGBM: 9.4 % / 24.6 %, where the outline of the measured points
@@ -78,12 +78,25 @@ class CloudSize:
     """True when the hidden side was completed by symmetry."""
 
 
-def _mirror_about_ridge(ab: np.ndarray, view: np.ndarray, h: np.ndarray, slices: int = 24):
-    """Per slice along the viewing direction, reflect the near-side points about the slice's highest point."""
+def _slices_along_view(ab: np.ndarray, view: np.ndarray, slices: int):
+    """Ground coordinates along (s) and across (t) the unit viewing direction, the across unit vector, and each
+    point's slice: `slices` equal bands across the view, so each slice runs along it."""
     across = np.array([-view[1], view[0]])
     s, t = ab @ view, ab @ across
     width = max(float(np.ptp(t)) / slices, 1e-3)
-    index = np.floor((t - t.min()) / width).astype(int)
+    return s, t, across, np.floor((t - t.min()) / width).astype(int)
+
+
+def _running_median3(values: np.ndarray) -> np.ndarray:
+    """The median of each slice's value and its two neighbours' (the ends repeated; NaN ignored): what
+    wanders from one slice to the next is noise."""
+    padded = np.r_[values[:1], values, values[-1:]]
+    return np.nanmedian(np.stack([padded[:-2], padded[1:-1], padded[2:]]), axis=0)
+
+
+def _mirror_about_ridge(ab: np.ndarray, view: np.ndarray, h: np.ndarray, slices: int = 24):
+    """Per slice along the viewing direction, reflect the near-side points about the slice's highest point."""
+    s, t, across, index = _slices_along_view(ab, view, slices)
     count = index.max() + 1
     ridge = np.full(count, np.nan)
     for k in range(count):
@@ -91,10 +104,7 @@ def _mirror_about_ridge(ab: np.ndarray, view: np.ndarray, h: np.ndarray, slices:
         if len(members):
             top = members[h[members] >= h[members].max() - 0.002]
             ridge[k] = s[top].mean()
-    # a ridge that wanders from slice to slice is noise: a running median over three slices
-    padded = np.r_[ridge[:1], ridge, ridge[-1:]]
-    ridge = np.nanmedian(np.stack([padded[:-2], padded[1:-1], padded[2:]]), axis=0)
-    centre_s = ridge[index]
+    centre_s = _running_median3(ridge)[index]
     near = s < centre_s
     mirrored_s = 2 * centre_s[near] - s[near]
     return (mirrored_s[:, None] * view + t[near][:, None] * across), h[near]
@@ -104,11 +114,8 @@ def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h:
                  slices: int = 16, min_points: int = 5) -> np.ndarray:
     """The foot of the hidden back flank, one ground point (2,) per slice across the viewing direction: the
     grazing-circle continuation of the module docstring (step 2). Empty (0, 2) when nothing can be said."""
-    across = np.array([-view[1], view[0]])
-    s, t = ab @ view, ab @ across
+    s, t, across, index = _slices_along_view(ab, view, slices)
     camera_s, camera_t = float(camera_ab @ view), float(camera_ab @ across)
-    width = max(float(np.ptp(t)) / slices, 1e-3)
-    index = np.floor((t - t.min()) / width).astype(int)
     feet, runs = [], []
     for k in range(index.max() + 1):
         members = np.flatnonzero(index == k)
@@ -132,9 +139,7 @@ def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h:
         runs.append(run)
     if not feet:
         return np.zeros((0, 2))
-    runs = np.asarray(runs)
-    padded = np.r_[runs[:1], runs, runs[-1:]]
-    runs = np.median(np.stack([padded[:-2], padded[1:-1], padded[2:]]), axis=0)
+    runs = _running_median3(np.asarray(runs))
     feet = np.asarray(feet)
     return (feet[:, 0] + runs)[:, None] * view + feet[:, 1][:, None] * across
 

@@ -225,6 +225,8 @@ def evaluate_rendered(datasets, *, true_disparity: bool, min_visible_px: int = 4
     """
     import time
 
+    from datasets import read_pfm
+    from pipeline.cloud import match_inside_right
     from pipeline.segment import segment_rocks
     from pipeline.targets import measure_targets
 
@@ -247,34 +249,26 @@ def evaluate_rendered(datasets, *, true_disparity: bool, min_visible_px: int = 4
         targets = measure_targets(rec, segmentation)
         seconds["measure"] += time.perf_counter() - started
         labels = _read_labels(dataset.labels)
-        result = evaluate_scene(targets, labels, dataset.truth, min_visible_px, _seen_by_right(dataset))
+        seen_by_right = match_inside_right(read_pfm(dataset.disparity_true))
+        result = evaluate_scene(targets, labels, dataset.truth, min_visible_px, seen_by_right)
         for row in result["rows"]:
             row["scene"] = dataset.name
         rows += result["rows"]
         scenes.append({"scene": dataset.name, **{k: v for k, v in result.items() if k != "rows"},
                        "rocks_measured": len(targets)})
     required = sum(s["truth_rocks"] for s in scenes)
+    required_stereo = sum(s["truth_rocks_stereo"] for s in scenes)
     measured = sum(s["targets"] for s in scenes)
     return {
         "scenes": scenes,
         "recall": sum(s["found"] for s in scenes) / required if required else None,
-        "recall_stereo": (sum(s["found_stereo"] for s in scenes) / sum(s["truth_rocks_stereo"] for s in scenes)
-                          if sum(s["truth_rocks_stereo"] for s in scenes) else None),
+        "recall_stereo": sum(s["found_stereo"] for s in scenes) / required_stereo if required_stereo else None,
         "precision": sum(s["true_detections"] for s in scenes) / measured if measured else None,
         "study": sizing_study(rows),
         "rows": rows,
         "seconds": seconds,
         "rocks": measured,
     }
-
-
-def _seen_by_right(dataset) -> np.ndarray:
-    """The left pixels whose true match (disparity_true.pfm) lies inside the right image: u - d >= 0."""
-    from datasets import read_pfm
-
-    disparity = read_pfm(dataset.disparity_true)
-    with np.errstate(invalid="ignore"):
-        return np.isfinite(disparity) & (np.arange(disparity.shape[1])[None, :] - disparity >= 0)
 
 
 def _read_labels(path) -> np.ndarray:

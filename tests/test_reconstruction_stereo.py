@@ -10,7 +10,7 @@ import pytest
 
 import datasets
 from datasets import DatasetError, Intrinsics
-from pipeline.cloud import depth_from_disparity, points_from_disparity
+from pipeline.cloud import depth_from_disparity, match_inside_right, points_from_disparity
 from pipeline.errors import PipelineError
 from pipeline.reconstruct import reconstruct
 from pipeline.stereo import compute_disparity, compute_disparity_detailed, disparity_range, plain_sgbm
@@ -192,3 +192,9 @@ def test_dataclass_fields_of_reconstruction_are_kept():
     names = {f.name for f in dataclasses.fields(Reconstruction)}
     assert {"dataset", "left", "right", "intrinsics", "baseline_m", "doffs", "disparity", "points_camera",
             "T_arm_from_camera", "approximate", "notes", "left_from_dataset_H"} <= names
+
+
+def test_match_inside_right_marks_where_the_right_camera_saw_the_match():
+    disparity = np.array([[0.0, 2.0, 1.5, np.nan], [3.0, 0.5, 2.0, 4.0]], dtype=np.float32)
+    # u - d: row 0 -> 0, -1, 0.5, nan; row 1 -> -3, 0.5, 0, -1
+    assert match_inside_right(disparity).tolist() == [[True, False, True, False], [False, True, True, False]]
