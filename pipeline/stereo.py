@@ -17,10 +17,18 @@ match would lie left of the right image and SGBM gives up on `num_disparities` c
    surface they most resemble; but only holes that evidence surrounds (a hole of at most 1 % of the image,
    or within 3 % of the image width of a measurement): deep inside sky or a blank wall, or far into the
    left border, the filter would only extrapolate, and those pixels stay without an estimate;
-5. for a wide search range (more than 128 levels: near rocks at hundreds of pixels) matches the whole
-   range at half resolution and only the far field (the first 64 disparities), which needs every pixel
-   of disparity precision, at full resolution: a near rock at 200 px keeps 0.1 % relative precision at
-   half resolution, a far one at 20 px would not.
+5. for a wide search range (more than 128 levels: a range derived from the geometry covers the nearest rock
+   top the camera could see, and is mostly empty) first matches the whole range at half resolution, which
+   tells where the scene's disparities actually lie, and then matches at full resolution over that range
+   only (its measured extremes, 8 px of margin each side): on the rendered scenes 448 levels shrink to 176
+   and 304 to 160, at the same cost as the old half-resolution search and with the full-resolution
+   accuracy (median |error| 0.11-0.15 px instead of 0.21). Full resolution matters at a rock's edges: at
+   half resolution the band that the left-right check rejects along the top of a rock, where the camera's
+   ray grazes it, is twice as wide, and those are the points that tell how far back the rock reaches.
+   Only when the scene itself spans more than 256 levels (a pole or a rover deck in front of distant
+   terrain) is the near field taken from the half-resolution search, and only the far field (the first 64
+   disparities), which needs every pixel of disparity precision, is matched at full resolution: a near
+   rock at 200 px keeps 0.1 % relative precision at half resolution, a far one at 20 px would not.
 
 All steps are whole-array OpenCV / NumPy operations: no Python loop over pixels.
 """
@@ -34,8 +42,13 @@ import numpy as np
 
 from pipeline.errors import PipelineError
 
-# Above this many disparity levels, the near field is matched at half resolution (see `compute_disparity`).
+# Above this many disparity levels, a half-resolution pass first narrows the search (see the module docstring).
 FULL_RESOLUTION_LEVELS = 128
+# ... to the scene's measured range plus this margin on each side (px; the half-resolution pass is good to 2 px).
+NARROWED_RANGE_MARGIN_PX = 8
+# ... which is matched at full resolution when it is at most this many levels wide (about 0.6 s per 1024x768
+# pair on 2 cores); otherwise only the far field is.
+NARROWED_MAX_LEVELS = 256
 # ... and then only the first this many disparities (the far field) are searched at full resolution.
 FULL_RESOLUTION_LEVELS_FINE = 64
 
@@ -212,8 +225,10 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
 
     left, right: a rectified pair, uint8 RGB (H, W, 3) or grey (H, W), the same size.
     min_disparity, num_disparities: the search range in px (num rounded up to a multiple of 16).
-    full_resolution_levels: a wider range is searched coarse-to-fine: the whole range at half resolution,
-    the first FULL_RESOLUTION_LEVELS_FINE disparities (the far field) at full resolution.
+    full_resolution_levels: a wider range is first searched at half resolution, then at full resolution over
+    the disparities found (module docstring, step 5); where those span more than NARROWED_MAX_LEVELS, the
+    near field keeps the half-resolution match and only the first FULL_RESOLUTION_LEVELS_FINE disparities
+    (the far field) are matched at full resolution.
     """
     _check_pair(left, right)
     if num_disparities <= 0:
@@ -235,6 +250,16 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     coarse = _single_scale(small_left, small_right, coarse_min,
                            _round16(int(math.ceil((min_disparity + num_disparities) / 2)) - coarse_min + 1),
                            **coarse_options)
+    seen = 2.0 * coarse.disparity[coarse.measured]
+    if seen.size:
+        low = max(int(min_disparity), int(math.floor(seen.min())) - NARROWED_RANGE_MARGIN_PX)
+        high = min(int(min_disparity) + num_disparities, int(math.ceil(seen.max())) + NARROWED_RANGE_MARGIN_PX)
+        if high - low <= NARROWED_MAX_LEVELS:
+            narrowed = _single_scale(left, right, low, _round16(high - low), **options)
+            narrowed.notes.insert(0, f"search narrowed from {min_disparity}..{min_disparity + num_disparities} "
+                                     f"to {low}..{low + _round16(high - low)} px by a half-resolution pass, "
+                                     "then matched at full resolution")
+            return narrowed
     upsampled = cv2.resize(coarse.disparity * 2.0, (width, height), interpolation=cv2.INTER_NEAREST)
     coarse_conf = cv2.resize(coarse.confidence, (width, height), interpolation=cv2.INTER_NEAREST)
     coarse_measured = cv2.resize(coarse.measured.astype(np.uint8), (width, height),

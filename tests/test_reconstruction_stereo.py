@@ -87,12 +87,31 @@ def test_huge_holes_stay_empty_small_ones_are_filled():
     assert ((result.confidence >= 0) & (result.confidence <= 1)).all()
 
 
-def test_coarse_to_fine_covers_a_wide_range():
+def test_a_wide_range_is_narrowed_to_the_scene_and_matched_at_full_resolution():
+    """A derived range is mostly empty: the half-resolution pass finds where the disparities lie, and the
+    full-resolution search over that band keeps sub-pixel precision."""
     left, right = textured_pair(width=480, height=128, shift=200)
-    result = compute_disparity_detailed(left, right, 0, 256)
+    result = compute_disparity_detailed(left, right, 0, 448)
     region = result.disparity[8:-8, 260:-8]
-    assert np.nanmedian(np.abs(region - 200)) < 1.0
-    assert any("coarse-to-fine" in note for note in result.notes)
+    assert np.nanmedian(np.abs(region - 200)) < 0.25
+    assert np.isfinite(region).mean() > 0.95
+    narrowed = [note for note in result.notes if "narrowed" in note]
+    assert narrowed, result.notes
+    low, high = (int(x) for x in narrowed[0].split(" to ")[1].split(" px")[0].split(".."))
+    assert low <= 200 - 8 and high >= 200 + 8 and high - low <= 48  # the band around 200, not 0..448
+
+
+def test_a_scene_spanning_a_wide_range_is_matched_coarse_to_fine():
+    """Near (300 px) and far (10 px) surfaces in one pair: wider than NARROWED_MAX_LEVELS, so the near
+    field keeps the half-resolution match and the far field is matched at full resolution."""
+    far_left, far_right = textured_pair(width=480, height=64, shift=10, seed=1)
+    near_left, near_right = textured_pair(width=480, height=64, shift=300, seed=2)
+    left, right = np.ascontiguousarray(np.r_[far_left, near_left]), np.ascontiguousarray(np.r_[far_right, near_right])
+    result = compute_disparity_detailed(left, right, 0, 352)
+    assert any("coarse-to-fine" in note for note in result.notes), result.notes
+    far, near = result.disparity[8:56, 40:-8], result.disparity[72:-8, 320:-8]
+    assert np.nanmedian(np.abs(far - 10)) < 0.25
+    assert np.nanmedian(np.abs(near - 300)) < 1.0
 
 
 def test_points_follow_depth_formula():
