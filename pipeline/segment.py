@@ -42,6 +42,11 @@ The recipe (every choice is a keyword of `segment_rocks`):
    extent: a terrain swell the ground model did not follow (typically at the image's edges), not a rock (loose
    rocks stand at least ~1/5 as tall as they are wide). This is judged on each above-ground region before the
    touching-rock split, so a swell cannot be cut into rock-shaped pieces.
+   And dropped: a region less than `min_measured_fraction` (half) of whose points have a measured disparity
+   (`Reconstruction.measured`): all it stands on is the WLS filter's fill, typically of an occlusion beside
+   a rock (ground the right camera cannot see), which takes the rock's depth and so looks raised. On the
+   shipped rendered scenes every true rock is at least 92 % measured; the one such region found (dense SGBM,
+   bench-stereo-b, 245 px, 2 cm "high", left of a rock) was 0 % measured.
 9. **Image border.** A rock whose mask touches the image border is kept and flagged `touches_border`: its size
    and centroid are then lower bounds / biased, and the report says so.
 10. **Ids** are 1..n in raster order of each mask's first pixel (top to bottom, then left to right).
@@ -461,6 +466,7 @@ def segment_rocks(
     min_pixels: int = 40,
     min_size_m: float = 0.05,
     min_height_ratio: float = 0.12,
+    min_measured_fraction: float = 0.5,
     grow_px: int = 25,
     ignore_outside_right: bool = True,
     refine_with_image: bool = True,
@@ -559,7 +565,7 @@ def segment_rocks(
     labels = _grow_by_piece(labels, weak, cut_right, cut_down, grow_px)
 
     rocks: list[RockSegment] = []
-    dropped_small = 0
+    dropped_small = dropped_unmeasured = 0
     first_pixel = []
     # Each rock is worked on in a window around it (its box plus GrabCut's band), never on the whole image.
     margin = _REFINE_RING + 2
@@ -595,6 +601,10 @@ def segment_rocks(
         if len(rock_points) < 3:
             dropped_small += 1
             continue
+        rock_measured = rec.measured[window][inside] if rec.measured is not None else None
+        if rock_measured is not None and rock_measured.mean() < min_measured_fraction:
+            dropped_unmeasured += 1
+            continue
         extent = np.ptp(ground.in_plane(rock_points), axis=0).max()
         if extent < min_size_m:
             dropped_small += 1
@@ -615,12 +625,16 @@ def segment_rocks(
             touches_border=touches, pixel_count=pixel_count,
             height_m=rock_height,
             bbox=(wy0 + int(rows[0]), wy0 + int(rows[-1]) + 1, wx0 + int(cols[0]), wx0 + int(cols[-1]) + 1),
-            measured=rec.measured[window][inside] if rec.measured is not None else None,
+            measured=rock_measured,
         ))
         first_pixel.append((wy0 + int(rows[0])) * w + wx0 + int(np.argmax(mask[rows[0]])))
     if dropped_small:
         notes.append(f"{dropped_small} tiny above-ground clusters dropped (< {min_pixels} px or < "
                      f"{100 * min_size_m:.0f} cm across)")
+    if dropped_unmeasured:
+        notes.append(f"{dropped_unmeasured} above-ground region(s) dropped: less than "
+                     f"{100 * min_measured_fraction:.0f} % of their disparities measured (a hole filled from "
+                     "its neighbours, such as an occlusion beside a rock, not a rock)")
     order = np.argsort(first_pixel, kind="stable")
     rocks = [rocks[i] for i in order]
     for new_id, rock in enumerate(rocks, start=1):

@@ -73,6 +73,17 @@ def test_tiny_rocks_are_dropped_with_a_note():
     assert any("tiny" in note for note in seg.notes)
 
 
+def test_a_raised_region_without_measured_disparities_is_dropped_with_a_note():
+    """A region whose disparities were all filled (an occlusion beside a rock takes the rock's depth) has no
+    stereo evidence of standing above the ground; rocks that were measured stay."""
+    rec, _, labels = build(three_rocks())
+    rec.measured = labels != 2  # rock 2's pixels: only the WLS fill, no left-right consistent match
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 3]
+    assert all(r.measured is not None and r.measured.mean() > 0.9 for r in seg.rocks)
+    assert any("disparities measured" in note for note in seg.notes)
+
+
 def test_a_rock_cut_by_the_border_is_kept_and_flagged():
     scene = Scene(rocks=[Ellipsoid((0.9, 1.2), (0.15, 0.1, 0.08))])
     rec, _, labels = build(scene)
