@@ -25,7 +25,8 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    Where the reconstruction says which disparities were measured and which filled (`measured`), only measured
    points make the outline: a filled pixel beside a rock (an occlusion) takes the rock's depth and widens it
    (dense SGBM on the shipped scenes: the outline of all points, completed with the true back, overshoots the
-   truth by 6.2 % median; of the measured points by 2.8 %). Each point is a pixel centre, so the outline lies
+   truth by 6.3 % median; of the measured points by 5.4 %; with the half-resolution near-field matching that
+   `pipeline.stereo` used before, 6.2 % and 2.8 %). Each point is a pixel centre, so the outline lies
    half a pixel further out on every side: both sides grow by `pixel_size_m` (the pixel's footprint, z / f).
    **The hidden back.** Per slice along the (horizontal) viewing direction, the farthest visible point T is
    where the camera's ray grazes the rock; the hidden flank beyond T is taken as the circle that is tangent to
@@ -46,8 +47,11 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    a fixed fraction of the grazing ray's run to the ground 3.9-8.8 % median for fractions 0.1-0.3 (not
    kept: the fraction would be fitted to these scenes); a circle fitted to the slice's profile behind its top
    9.0 % / 21 %; a free ellipsoid fitted to the visible points 19-66 % median (unconstrained behind);
-   this circle 3.9 % / 9.3 % / -2.5 % (dense SGBM: 9.4 % / 24.6 %, where the outline of the measured points
-   completed with the true back would give 2.8 % / 12 %: the grazing points are what dense stereo gets worst).
+   this circle 3.9 % / 9.3 % / -2.5 % (dense SGBM: 6.2 % / 15.8 % / +4.1 %, where the outline of the measured
+   points completed with the true back would give 5.4 % / 11.7 % / +5.4 %: what is left on dense SGBM is the
+   noise of the points at the outline, which pushes every extreme outwards, more than the hidden back. With the
+   half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching lost the
+   rows under each rock's top silhouette, where the grazing point lies).
 3. **Height** = 99th percentile of the height above the local ground (robust to a stray point).
 4. **Centroid** = volume centroid of the exposed solid, taken as a height field: the points are binned on a
    ground grid (cell ~ 1/50 of the rock, >= 3 mm), each cell holds the highest point over it, holes inside the
