@@ -9,6 +9,7 @@ Exit codes: 0 success, 1 some work failed (a batch with a broken dataset), 2 bad
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 import tyro
@@ -55,6 +56,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("touchability: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (`touchability fis import F | head`): stop quietly. Python flushes stdout again at
+        # exit, so point it at devnull first, as the Python docs advise (signal module, "Note on SIGPIPE").
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     return int(code or 0)
 
 

@@ -79,3 +79,24 @@ def test_beyond_reach_and_clipping_reported(capsys, tmp_path):
     assert rows["far"]["tindex"] == "0.00" and rows["far"]["reason"] == "beyond reach"
     assert "orientation_deg clipped" in rows["wide"]["reason"]
     assert "warning" in err and "'wide'" in err
+
+
+def test_a_reader_that_stops_early_gets_no_traceback(tmp_path):
+    """`touchability fis import F | head -1`: the reader is gone while the rules are printed. Here the pipe has
+    no reader at all from the start, so the first write already fails (no race with the reader)."""
+    import os
+    import subprocess
+    import sys
+
+    fis = tmp_path / "system.fis"
+    assert main(["fis", "export", "-o", str(fis)]) == 0
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        done = subprocess.run([sys.executable, "-m", "reports.cli", "fis", "import", str(fis)], stdout=write_end,
+                              stderr=subprocess.PIPE, cwd=Path(__file__).resolve().parents[1], timeout=120)
+    finally:
+        os.close(write_end)
+    stderr = done.stderr.decode()
+    assert "Traceback" not in stderr and "BrokenPipeError" not in stderr, stderr
+    assert done.returncode == 1
