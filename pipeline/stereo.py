@@ -247,9 +247,9 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     small_right = cv2.resize(right, half, interpolation=cv2.INTER_AREA)
     coarse_min = int(math.floor(min_disparity / 2))
     coarse_options = {**options, "max_fill_px": options["max_fill_px"] / 2}
-    coarse = _single_scale(small_left, small_right, coarse_min,
-                           _round16(int(math.ceil((min_disparity + num_disparities) / 2)) - coarse_min + 1),
-                           **coarse_options)
+    coarse_levels = _round16(int(math.ceil((min_disparity + num_disparities) / 2)) - coarse_min + 1)
+    # Only the measured extremes are needed to narrow the search: no hole filling yet.
+    coarse = _single_scale(small_left, small_right, coarse_min, coarse_levels, **{**coarse_options, "fill": False})
     seen = 2.0 * coarse.disparity[coarse.measured]
     if seen.size:
         low = max(int(min_disparity), int(math.floor(seen.min())) - NARROWED_RANGE_MARGIN_PX)
@@ -260,6 +260,8 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
                                      f"to {low}..{low + _round16(high - low)} px by a half-resolution pass, "
                                      "then matched at full resolution")
             return narrowed
+    if options["fill"]:
+        coarse = _single_scale(small_left, small_right, coarse_min, coarse_levels, **coarse_options)
     upsampled = cv2.resize(coarse.disparity * 2.0, (width, height), interpolation=cv2.INTER_NEAREST)
     coarse_conf = cv2.resize(coarse.confidence, (width, height), interpolation=cv2.INTER_NEAREST)
     coarse_measured = cv2.resize(coarse.measured.astype(np.uint8), (width, height),
