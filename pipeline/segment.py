@@ -48,7 +48,10 @@ The recipe (every choice is a keyword of `segment_rocks`):
    shipped rendered scenes every true rock is at least 92 % measured; the one such region found (dense SGBM,
    bench-stereo-b, 245 px, 2 cm "high", left of a rock) was 0 % measured.
 9. **Image border.** A rock whose mask touches the image border is kept and flagged `touches_border`: its size
-   and centroid are then lower bounds / biased, and the report says so.
+   and centroid are then lower bounds / biased, and the report says so. So is a rock that reaches into the
+   band of the left image the right camera does not see (pixels whose match would lie left of the right
+   image, step 2): only its part inside the stereo overlap was measured, so it is cut there just as at the
+   image border (`cut_by_stereo_view` says which).
 10. **Ids** are 1..n in raster order of each mask's first pixel (top to bottom, then left to right).
 """
 from __future__ import annotations
@@ -179,6 +182,7 @@ class RockSegment:
     colors: np.ndarray
     """(N, 3) float 0..1, the left image's colours of those points."""
     touches_border: bool
+    """The rock is cut: its mask touches the image border or the band the right camera does not see."""
     pixel_count: int = 0
     height_m: float = 0.0
     """Highest point above the local ground."""
@@ -186,6 +190,8 @@ class RockSegment:
     """(row0, row1, col0, col1): the mask lies in mask[row0:row1, col0:col1]."""
     measured: np.ndarray | None = None
     """(N,) bool: the point's disparity was measured, not filled (Reconstruction.measured); None: all were."""
+    cut_by_stereo_view: bool = False
+    """The mask reaches the band of the left image whose matches would lie outside the right image."""
 
 
 @dataclass
@@ -486,11 +492,12 @@ def segment_rocks(
     h, w = points.shape[:2]
     depth = rec.points_camera[..., 2].astype(np.float64)
     valid = np.isfinite(points).all(axis=2) & (depth > 0)
-    if ignore_outside_right and rec.right is not None and rec.disparity is not None \
-            and rec.disparity.shape == (h, w):
+    unseen = np.zeros((h, w), dtype=bool)
+    if rec.right is not None and rec.disparity is not None and rec.disparity.shape == (h, w):
+        unseen = valid & ~match_inside_right(rec.disparity)
+    if ignore_outside_right:
         # A left pixel whose match would fall left of the right image's first column cannot have been
         # measured (only padded or extrapolated): not evidence of anything.
-        unseen = valid & ~match_inside_right(rec.disparity)
         if unseen.any():
             notes.append(f"{int(unseen.sum())} pixels whose match would lie outside the right image ignored")
             valid &= ~unseen
@@ -534,6 +541,7 @@ def segment_rocks(
         cut_right = ~(dz_right <= np.minimum(jump[:, :-1], jump[:, 1:]))  # NaN counts as a cut
         cut_down = ~(dz_down <= np.minimum(jump[:-1, :], jump[1:, :]))
 
+    import cv2
     from scipy.ndimage import binary_fill_holes, find_objects
 
     count, cores = _components(strong, cut_right, cut_down)
@@ -616,13 +624,17 @@ def segment_rocks(
             continue
         touches = bool((wy0 == 0 and mask[0].any()) or (wy1 == h and mask[-1].any())
                        or (wx0 == 0 and mask[:, 0].any()) or (wx1 == w and mask[:, -1].any()))
+        # Judged on the region before GrabCut, which may stop the edge a few pixels short of the band: the region
+        # grew up to the last pixel with an estimate, so it is cut where it borders the band (1 px).
+        cut_by_view = ignore_outside_right and bool(
+            (cv2.dilate((own | mask).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & unseen[window]).any())
         rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))  # after GrabCut
         full = np.zeros((h, w), dtype=bool)
         full[window] = mask
         rocks.append(RockSegment(
             id=0, mask=full, points_arm=rock_points,
             colors=rec.left[window][inside].astype(np.float64) / 255.0,
-            touches_border=touches, pixel_count=pixel_count,
+            touches_border=touches or cut_by_view, cut_by_stereo_view=cut_by_view, pixel_count=pixel_count,
             height_m=rock_height,
             bbox=(wy0 + int(rows[0]), wy0 + int(rows[-1]) + 1, wx0 + int(cols[0]), wx0 + int(cols[-1]) + 1),
             measured=rock_measured,
@@ -646,6 +658,10 @@ def segment_rocks(
         notes.append("no rocks found above the ground")
     border = sum(r.touches_border for r in rocks)
     if border:
-        notes.append(f"{border} rock(s) cut by the image border: their size is a lower bound")
+        by_view = sum(r.cut_by_stereo_view for r in rocks)
+        where = "the image border" if not by_view else (
+            "the edge of the right camera's view" if by_view == border else
+            "the image border or the edge of the right camera's view")
+        notes.append(f"{border} rock(s) cut by {where}: their size is a lower bound")
     return Segmentation(ground=ground, rocks=rocks, notes=notes, frame="camera" if camera_frame else "arm",
                         heights=heights.astype(np.float32))

@@ -146,7 +146,9 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
         if beyond:
             target_notes.append(f"beyond reach: {dist:.0f} cm > {reach_cm:.0f} cm")
         if rock.touches_border:
-            target_notes.append("cut by the image border: size and centroid are biased (lower bound on size)")
+            where = "the edge of the right camera's view" if rock.cut_by_stereo_view \
+                else "the image border"
+            target_notes.append(f"cut by {where}: size and centroid are biased (lower bound on size)")
         c0 = five.points_px[4] if five is not None else np.argwhere(rock.mask).mean(axis=0)[::-1]
         targets.append(Target(
             id=rock.id, pixel=_dataset_pixel(rec, c0), mask=rock.mask, centroid_arm_m=centroid,

@@ -93,6 +93,23 @@ def test_a_rock_cut_by_the_border_is_kept_and_flagged():
     assert any("border" in note for note in seg.notes)
 
 
+def test_a_rock_reaching_into_the_band_the_right_camera_cannot_see_is_flagged_cut():
+    """Left-image pixels whose match would lie left of the right image are not measured; a rock reaching into
+    that band (here about its 22 px disparity wide) is measured only in part, so it is cut as at the border."""
+    inside, cut = (build(Scene(rocks=[Ellipsoid((x, 1.0), (0.1, 0.08, 0.07))]))[0] for x in (-0.6, -0.7))
+    rock = segment_rocks(inside, disparity_noise_px=0).rocks
+    assert len(rock) == 1 and not rock[0].touches_border and not rock[0].cut_by_stereo_view
+    seg = segment_rocks(cut, disparity_noise_px=0)
+    assert len(seg.rocks) == 1 and seg.rocks[0].touches_border and seg.rocks[0].cut_by_stereo_view
+    assert any("right camera's view" in note for note in seg.notes)
+    from pipeline.targets import measure_targets
+
+    (target,) = measure_targets(cut, seg)
+    assert target.touches_border and any("right camera's view" in note for note in target.notes)
+    # With an exact disparity those pixels are kept (ignore_outside_right=False): nothing is cut.
+    assert not segment_rocks(cut, disparity_noise_px=0, ignore_outside_right=False).rocks[0].touches_border
+
+
 def test_touching_rocks_side_by_side_are_split():
     scene = Scene(rocks=[Ellipsoid((-0.11, 1.1), (0.12, 0.09, 0.09), sink=0.1),
                          Ellipsoid((0.11, 1.1), (0.12, 0.09, 0.09), sink=0.1)])
