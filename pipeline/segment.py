@@ -492,12 +492,12 @@ def segment_rocks(
     h, w = points.shape[:2]
     depth = rec.points_camera[..., 2].astype(np.float64)
     valid = np.isfinite(points).all(axis=2) & (depth > 0)
-    unseen = np.zeros((h, w), dtype=bool)
-    if rec.right is not None and rec.disparity is not None and rec.disparity.shape == (h, w):
-        unseen = valid & ~match_inside_right(rec.disparity)
-    if ignore_outside_right:
+    unseen = np.zeros((h, w), dtype=bool)  # the band the right camera does not see (rocks there are cut)
+    if ignore_outside_right and rec.right is not None and rec.disparity is not None \
+            and rec.disparity.shape == (h, w):
         # A left pixel whose match would fall left of the right image's first column cannot have been
         # measured (only padded or extrapolated): not evidence of anything.
+        unseen = valid & ~match_inside_right(rec.disparity)
         if unseen.any():
             notes.append(f"{int(unseen.sum())} pixels whose match would lie outside the right image ignored")
             valid &= ~unseen
@@ -626,7 +626,7 @@ def segment_rocks(
                        or (wx0 == 0 and mask[:, 0].any()) or (wx1 == w and mask[:, -1].any()))
         # Judged on the region before GrabCut, which may stop the edge a few pixels short of the band: the region
         # grew up to the last pixel with an estimate, so it is cut where it borders the band (1 px).
-        cut_by_view = ignore_outside_right and bool(
+        cut_by_view = bool(
             (cv2.dilate((own | mask).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & unseen[window]).any())
         rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))  # after GrabCut
         full = np.zeros((h, w), dtype=bool)

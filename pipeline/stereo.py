@@ -21,10 +21,11 @@ match would lie left of the right image and SGBM gives up on `num_disparities` c
    top the camera could see, and is mostly empty) first matches the whole range at half resolution, which
    tells where the scene's disparities actually lie, and then matches at full resolution over that range
    only (its measured extremes, 8 px of margin each side): on the rendered scenes 448 levels shrink to 176
-   and 304 to 160, at the same cost as the old half-resolution search and with the full-resolution
-   accuracy (median |error| 0.11-0.15 px instead of 0.21). Full resolution matters at a rock's edges: at
-   half resolution the band that the left-right check rejects along the top of a rock, where the camera's
-   ray grazes it, is twice as wide, and those are the points that tell how far back the rock reaches.
+   and 304 to 160, with the full-resolution accuracy (median |error| 0.11-0.15 px instead of 0.21) for
+   0.43-0.63 s per pair instead of the half-resolution search's 0.36-0.37 s (`make bench`, 2 cores). Full
+   resolution matters at a rock's edges: at half resolution the band that the left-right check rejects
+   along the top of a rock, where the camera's ray grazes it, is twice as wide, and those are the points
+   that tell how far back the rock reaches.
    Only when the scene itself spans more than 256 levels (a pole or a rover deck in front of distant
    terrain) is the near field taken from the half-resolution search, and only the far field (the first 64
    disparities), which needs every pixel of disparity precision, is matched at full resolution: a near
@@ -46,8 +47,8 @@ from pipeline.errors import PipelineError
 FULL_RESOLUTION_LEVELS = 128
 # ... to the scene's measured range plus this margin on each side (px; the half-resolution pass is good to 2 px).
 NARROWED_RANGE_MARGIN_PX = 8
-# ... which is matched at full resolution when it is at most this many levels wide (about 0.6 s per 1024x768
-# pair on 2 cores); otherwise only the far field is.
+# ... which is matched at full resolution when it is at most this many levels wide (measured at 256 levels: 0.7 s
+# per 1024x768 pair on 2 cores, 0.8 s with the half-resolution pass); otherwise only the far field is.
 NARROWED_MAX_LEVELS = 256
 # ... and then only the first this many disparities (the far field) are searched at full resolution.
 FULL_RESOLUTION_LEVELS_FINE = 64
