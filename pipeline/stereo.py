@@ -9,15 +9,19 @@ match would lie left of the right image and SGBM gives up on `num_disparities` c
 2. pads both images left and right by the search range, so every column of the original image gets the
    full search range; a match that falls off the right image lands on replicated border pixels, which the
    left-right check then rejects instead of SGBM silently dropping the columns;
-3. keeps a measured disparity only where the left and the right matcher agree within `lr_tolerance` px
-   (SGBM's quadratic sub-pixel interpolation, 1/16 px) and removes speckles (small islands that disagree
-   with their surroundings by more than 2 px);
-4. fills rejected pixels from the edge-aware weighted-least-squares filter of cv2.ximgproc (guided by the
+3. re-estimates the sub-pixel part of every match by the equiangular fit instead of SGBM's parabola
+   (`equiangular_subpixel`: the parabola pulls matches on SGBM's absolute-difference costs towards whole
+   pixels; on the rendered rocks its error swung from -0.11 to +0.10 px with the true disparity's fraction,
+   and the equiangular fit brings the rock interiors' error spread (MAD) from 0.13-0.16 px to 0.10-0.145 px;
+   on Middlebury the median |error| of measured pixels goes from 0.18-0.25 px to 0.16-0.19 px);
+4. keeps a measured disparity only where the left and the right matcher agree within `lr_tolerance` px
+   and removes speckles (small islands that disagree with their surroundings by more than 2 px);
+5. fills rejected pixels from the edge-aware weighted-least-squares filter of cv2.ximgproc (guided by the
    left image, with its confidence from the left-right disagreement), so holes take the disparity of the
    surface they most resemble; but only holes that evidence surrounds (a hole of at most 1 % of the image,
    or within 3 % of the image width of a measurement): deep inside sky or a blank wall, or far into the
    left border, the filter would only extrapolate, and those pixels stay without an estimate;
-5. for a wide search range (more than 128 levels: a range derived from the geometry covers the nearest rock
+6. for a wide search range (more than 128 levels: a range derived from the geometry covers the nearest rock
    top the camera could see, and is mostly empty) first matches the whole range at half resolution, which
    tells where the scene's disparities actually lie, and then matches at full resolution over that range
    only (its measured extremes, 8 px of margin each side): on the rendered scenes 448 levels shrink to 176
@@ -113,6 +117,24 @@ def _matching_images(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, n
     return np.ascontiguousarray(left), np.ascontiguousarray(right)
 
 
+def equiangular_subpixel(disparity16: np.ndarray) -> np.ndarray:
+    """SGBM's disparities (int16, 1/16 px) with the sub-pixel part re-estimated by the equiangular fit.
+
+    SGBM places the minimum of a parabola through the costs at d-1, d, d+1. Its costs are sums of absolute
+    differences (Birchfield-Tomasi), V-shaped around the minimum, and for such a cost the parabola pulls the
+    estimate towards whole pixels ("pixel locking"); the equiangular (V) fit does not (Shimizu & Okutomi,
+    "Precise sub-pixel estimation on area-based matching", ICCV 2001). With a = c(d-1) - c(d) and
+    b = c(d+1) - c(d), the parabola's offset is p = (a - b) / (2 (a + b)) and the V fit's is
+    (a - b) / (2 max(a, b)) = 2 p / (1 + 2 |p|): a function of p alone, so it is computed exactly from SGBM's
+    output. Whole disparities (SGBM's invalid codes, matches at the end of the range) are left as they are.
+    """
+    disparity = disparity16.astype(np.float32) / 16.0
+    whole = np.rint(disparity)
+    offset = disparity - whole
+    refined = whole + 2.0 * offset / (1.0 + 2.0 * np.abs(offset))
+    return np.rint(refined * 16.0).astype(np.int16)
+
+
 def _left_right_consistent(disp_left16: np.ndarray, disp_right16: np.ndarray, min_disparity: int,
                            tolerance: float) -> np.ndarray:
     """Left disparity (float px) where the right map, sampled at the matched column, agrees; NaN elsewhere."""
@@ -148,7 +170,8 @@ def _fillable_holes(measured: np.ndarray, max_hole_fraction: float, max_fill_px:
 def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_disparities: int, *,
                   block_size: int, lr_tolerance: float, wls_lambda: float, wls_sigma: float,
                   speckle_fraction: float, fill: bool, max_hole_fraction: float,
-                  max_fill_px: float, uniqueness: int = 0, min_texture: float = 0.0) -> StereoResult:
+                  max_fill_px: float, uniqueness: int = 0, min_texture: float = 0.0,
+                  subpixel: str = "equiangular") -> StereoResult:
     import cv2.ximgproc as ximgproc
 
     height, width = left.shape[:2]
@@ -162,7 +185,8 @@ def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_d
         result = _single_scale(left, np.ascontiguousarray(shifted), 0, num_disparities, block_size=block_size,
                                lr_tolerance=lr_tolerance, wls_lambda=wls_lambda, wls_sigma=wls_sigma,
                                speckle_fraction=speckle_fraction, fill=fill, max_hole_fraction=max_hole_fraction,
-                               max_fill_px=max_fill_px, uniqueness=uniqueness, min_texture=min_texture)
+                               max_fill_px=max_fill_px, uniqueness=uniqueness, min_texture=min_texture,
+                               subpixel=subpixel)
         result.disparity += np.float32(min_disparity)
         return result
     channels = 1 if left.ndim == 2 else left.shape[2]
@@ -179,6 +203,8 @@ def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_d
     right_matcher = ximgproc.createRightMatcher(matcher)
     disp_left = matcher.compute(padded_left, padded_right)
     disp_right = right_matcher.compute(padded_right, padded_left)
+    if subpixel == "equiangular":
+        disp_left, disp_right = equiangular_subpixel(disp_left), equiangular_subpixel(disp_right)
 
     measured = _left_right_consistent(disp_left, disp_right, min_disparity, lr_tolerance)[:, pad:pad + width]
     if min_texture > 0:
@@ -221,23 +247,28 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
                                speckle_fraction: float = 100 / 350_000, fill: bool = True,
                                max_hole_fraction: float = 0.01, max_fill_fraction: float = 0.03,
                                uniqueness: int = 0, min_texture: float = 0.0,
-                               full_resolution_levels: int = FULL_RESOLUTION_LEVELS) -> StereoResult:
+                               full_resolution_levels: int = FULL_RESOLUTION_LEVELS,
+                               subpixel: str = "equiangular") -> StereoResult:
     """`compute_disparity` with the confidence and the measured mask (see the module docstring).
 
     left, right: a rectified pair, uint8 RGB (H, W, 3) or grey (H, W), the same size.
     min_disparity, num_disparities: the search range in px (num rounded up to a multiple of 16).
     full_resolution_levels: a wider range is first searched at half resolution, then at full resolution over
-    the disparities found (module docstring, step 5); where those span more than NARROWED_MAX_LEVELS, the
+    the disparities found (module docstring, step 6); where those span more than NARROWED_MAX_LEVELS, the
     near field keeps the half-resolution match and only the first FULL_RESOLUTION_LEVELS_FINE disparities
     (the far field) are matched at full resolution.
+    subpixel: "equiangular" (default; `equiangular_subpixel`) or "parabola" (SGBM's own, for comparison).
     """
     _check_pair(left, right)
+    if subpixel not in ("equiangular", "parabola"):
+        raise PipelineError(f"stereo: subpixel must be 'equiangular' or 'parabola', got {subpixel!r}")
     if num_disparities <= 0:
         raise PipelineError(f"stereo: num_disparities must be positive, got {num_disparities}")
     left, right = _matching_images(left, right)
     options = dict(block_size=block_size, lr_tolerance=lr_tolerance, wls_lambda=wls_lambda, wls_sigma=wls_sigma,
                    speckle_fraction=speckle_fraction, fill=fill, max_hole_fraction=max_hole_fraction,
-                   max_fill_px=max_fill_fraction * left.shape[1], uniqueness=uniqueness, min_texture=min_texture)
+                   max_fill_px=max_fill_fraction * left.shape[1], uniqueness=uniqueness, min_texture=min_texture,
+                   subpixel=subpixel)
     num_disparities = _round16(num_disparities)
     if num_disparities <= full_resolution_levels or min(left.shape[:2]) < 64:
         return _single_scale(left, right, min_disparity, num_disparities, **options)

@@ -13,7 +13,8 @@ from datasets import DatasetError, Intrinsics
 from pipeline.cloud import depth_from_disparity, match_inside_right, points_from_disparity
 from pipeline.errors import PipelineError
 from pipeline.reconstruct import reconstruct
-from pipeline.stereo import compute_disparity, compute_disparity_detailed, disparity_range, plain_sgbm
+from pipeline.stereo import (compute_disparity, compute_disparity_detailed, disparity_range, equiangular_subpixel,
+                             plain_sgbm)
 
 ROOT = Path(__file__).resolve().parents[1]
 MIDDLEBURY = ROOT / "datasets" / "middlebury2014_Q"
@@ -70,6 +71,53 @@ def test_constant_disparity_recovered_to_sub_pixel_and_left_border_handled(shift
     assert np.isnan(plain[:, :40]).all()
     visible = result.disparity[8:-8, shift + 3:48]  # left-border columns whose match is inside the right image
     assert np.nanmedian(np.abs(visible - shift)) < 0.5 and np.isfinite(visible).mean() > 0.9
+
+
+def test_equiangular_subpixel_recovers_the_minimum_of_a_v_shaped_cost_from_the_parabola():
+    """Costs c(x) = |x - d_true| sampled at d-1, d, d+1, the parabola's offset computed in SGBM's own integer
+    arithmetic (1/16 px): the re-estimate lands on d_true to within that quantisation (the slope 2 of the
+    mapping at whole pixels doubles its 1/32 px rounding), while the parabola is off by up to 0.11 px."""
+    refined_errors, parabola_errors = [], []
+    for d_true in np.arange(40.0, 41.0, 1 / 64):
+        d = int(round(d_true))
+        left, centre, right = (int(round(1000 * abs(x - d_true))) for x in (d - 1, d, d + 1))
+        denominator = max(left + right - 2 * centre, 1)
+        sgbm = np.array([[d * 16 + ((left - right) * 16 + denominator) // (denominator * 2)]], dtype=np.int16)
+        refined_errors.append(abs(equiangular_subpixel(sgbm)[0, 0] / 16.0 - d_true))
+        parabola_errors.append(abs(sgbm[0, 0] / 16.0 - d_true))
+    assert max(refined_errors) <= 1 / 16 and np.mean(refined_errors) < 0.03
+    assert max(parabola_errors) > 0.1 and np.mean(parabola_errors) > 0.05  # what the re-estimate removes
+    # Whole disparities (SGBM's invalid code, a match at the end of the range) and half pixels stay.
+    codes = np.array([[-16, 0, 16 * 37, 16 * 37 + 8, -(16 * 37 + 8)]], dtype=np.int16)
+    assert (equiangular_subpixel(codes) == codes).all()
+
+
+def fractional_pair(shift: float, width=192, height=96, factor=8, seed=0):
+    """A smooth random texture at `factor` x resolution, shifted by round(shift * factor) fine pixels and
+    area-averaged down: right(x - shift) = left(x) with a fractional shift."""
+    rng = np.random.default_rng(seed)
+    fine = cv2.resize(rng.integers(0, 256, (height, width + 40)).astype(np.float32),
+                      ((width + 40) * factor, height * factor), interpolation=cv2.INTER_CUBIC)
+    offset = int(round(shift * factor))
+    def down(image):
+        return np.clip(cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA), 0, 255).astype(np.uint8)
+    return down(fine[:, :width * factor]), down(fine[:, offset:offset + width * factor])
+
+
+def test_fractional_disparities_are_pulled_less_towards_whole_pixels_than_by_the_parabola():
+    """Pixel locking: over 16 fractions of a pixel, the mean disparity's bias is smaller with the equiangular
+    sub-pixel estimate than with SGBM's parabola (measured: 0.07 against 0.10 px on three seeds)."""
+    bias = {"parabola": [], "equiangular": []}
+    for shift in 12 + np.arange(16) / 16:
+        left, right = fractional_pair(shift)
+        for subpixel in bias:
+            inner = compute_disparity_detailed(left, right, 0, 32, subpixel=subpixel).disparity[8:-8, 40:-8]
+            bias[subpixel].append(abs(float(np.nanmean(inner)) - shift))
+    parabola, equiangular = np.mean(bias["parabola"]), np.mean(bias["equiangular"])
+    assert parabola > 0.05, f"the parabola's bias {parabola:.3f} px: this texture does not show pixel locking"
+    assert equiangular < 0.85 * parabola, (equiangular, parabola)
+    with pytest.raises(PipelineError, match="subpixel"):
+        compute_disparity_detailed(left, right, 0, 32, subpixel="cubic")
 
 
 def test_huge_holes_stay_empty_small_ones_are_filled():

@@ -3,7 +3,9 @@
 bad-2.0: the share of non-occluded pixels (mask0nocc == 255, finite truth) whose disparity is more than
 2 px off, a pixel with no estimate counting as bad. Plain = pipeline.stereo.plain_sgbm (the issue's
 SGBM_3WAY, block 5, P1 8*25, P2 32*25, uniqueness 10, speckle 100/2, disp12MaxDiff 1); ours =
-pipeline.stereo.compute_disparity; both over the dataset's [stereo] range.
+pipeline.stereo.compute_disparity; both over the dataset's [stereo] range. Sub-pixel precision: the median
+|error| over the non-occluded pixels ours measured, with its equiangular sub-pixel estimate and with SGBM's
+parabola (`subpixel="parabola"`), side by side.
 
 Speed: each method on 1024x768 pairs (the rendered scenes, at their geometry-derived search range, and a
 Middlebury pair resized to 1024x768 at 128 levels), OpenCV limited to 2 threads, median of 3 runs after a
@@ -71,11 +73,19 @@ def _bad_2(disparity, truth, mask) -> float:
     return float(np.mean(((error > 2.0) | ~np.isfinite(disparity))[evaluated]))
 
 
+def _median_abs_error(result, truth, mask) -> float:
+    """Median |disparity - truth| (px) over the non-occluded pixels whose disparity was measured."""
+    import numpy as np
+
+    evaluated = (mask == 255) & np.isfinite(truth) & result.measured
+    return round(float(np.median(np.abs(result.disparity - truth)[evaluated])), 3)
+
+
 def middlebury_table() -> dict:
     import cv2
 
     import datasets
-    from pipeline.stereo import compute_disparity, disparity_range, plain_sgbm
+    from pipeline.stereo import compute_disparity_detailed, disparity_range, plain_sgbm
 
     table = {}
     for scene in SCENES:
@@ -85,9 +95,13 @@ def middlebury_table() -> dict:
         mask = cv2.imread(str(ds.mask_nonoccluded), cv2.IMREAD_GRAYSCALE)
         low, count, _ = disparity_range(ds)
         plain = _bad_2(plain_sgbm(left, right, low, count), truth, mask)
-        ours = _bad_2(compute_disparity(left, right, low, count), truth, mask)
+        detailed = compute_disparity_detailed(left, right, low, count)
+        ours = _bad_2(detailed.disparity, truth, mask)
+        parabola = compute_disparity_detailed(left, right, low, count, subpixel="parabola")
         table[scene] = {"plain_sgbm_bad2_pct": round(100 * plain, 2), "ours_bad2_pct": round(100 * ours, 2),
-                        "ratio": round(ours / plain, 3)}
+                        "ratio": round(ours / plain, 3),
+                        "ours_median_abs_error_px": _median_abs_error(detailed, truth, mask),
+                        "ours_parabola_median_abs_error_px": _median_abs_error(parabola, truth, mask)}
     return table
 
 
