@@ -6,6 +6,10 @@ footprint-area relative error (|measured / truth - 1|, median and 90th percentil
 orientation error (medians). Twice: on Reconstructions from the exact disparity (disparity_true.pfm) and on the
 dense SGBM reconstruction (`pipeline.reconstruct.reconstruct`). The study by size class and range is included.
 
+Spread under sensor noise: the dense route again on copies of the scenes whose images carry as much Gaussian
+noise again as the renderer put in (sigma 1.6 grey levels, seeds 0..2): the footprint figures of 30 rocks hang
+on a few of them, and these runs show how far they move with the noise alone.
+
 Speed, side by side in one run (shared machines are noisy, so read the ratios): per rock, the five-point method
 (`five_point_size`, mask -> five matches -> size and centroid), the point-cloud sizing (`cloud_size`), and the
 dense route's share (the dense reconstruction of the pair divided by the number of rocks in it). Each is the
@@ -85,6 +89,38 @@ def _speed(scenes) -> dict:
     }
 
 
+def _under_sensor_noise(scenes, sigma: float = 1.6, seeds=(0, 1, 2)) -> dict:
+    import shutil
+    import tempfile
+
+    import cv2
+    import numpy as np
+
+    from pipeline.study import evaluate_rendered, rendered_stereo_scenes
+
+    runs = {}
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        with tempfile.TemporaryDirectory(prefix="touchability-noise-") as root:
+            for dataset in scenes:
+                copy = Path(root) / Path(dataset.root).name
+                shutil.copytree(dataset.root, copy)
+                for image_path in (dataset.left, dataset.right):
+                    target = copy / Path(image_path).relative_to(dataset.root)
+                    image = cv2.imread(str(target), cv2.IMREAD_UNCHANGED).astype(np.float32)
+                    image += rng.normal(0.0, sigma, size=image.shape)
+                    cv2.imwrite(str(target), np.clip(np.rint(image), 0, 255).astype(np.uint8))
+            result = evaluate_rendered(rendered_stereo_scenes(root), true_disparity=False)
+        cloud = result["study"]["methods"]["cloud"]["all"]
+        runs[str(seed)] = {"recall": result["recall"], "rocks_scored": result["study"]["n_rocks"],
+                           **{key: cloud[key] for key in ("area_abs_rel_error_median", "area_abs_rel_error_p90",
+                                                          "area_rel_error_median_signed")}}
+    medians = [r["area_abs_rel_error_median"] for r in runs.values()]
+    p90s = [r["area_abs_rel_error_p90"] for r in runs.values()]
+    return {"added_sigma_grey_levels": sigma, "renderer_sigma_grey_levels": 1.6, "seeds": runs,
+            "area_error_median_range": [min(medians), max(medians)], "area_error_p90_range": [min(p90s), max(p90s)]}
+
+
 def run() -> dict:
     from pipeline.study import evaluate_rendered, rendered_stereo_scenes
 
@@ -101,5 +137,6 @@ def run() -> dict:
                     "orientation_error_deg_median_max": 1.0, "five_point_ms_per_rock_max": 1.0},
         "true_disparity": _summary(exact),
         "dense_sgbm": _summary(dense),
+        "dense_sgbm_under_sensor_noise": _under_sensor_noise(scenes),
         "speed": _speed(scenes),
     }

@@ -5,7 +5,8 @@ bad-2.0: the share of non-occluded pixels (mask0nocc == 255, finite truth) whose
 SGBM_3WAY, block 5, P1 8*25, P2 32*25, uniqueness 10, speckle 100/2, disp12MaxDiff 1); ours =
 pipeline.stereo.compute_disparity; both over the dataset's [stereo] range. Sub-pixel precision: the median
 |error| over the non-occluded pixels ours measured, with its equiangular sub-pixel estimate and with SGBM's
-parabola (`subpixel="parabola"`), side by side.
+parabola (`subpixel="parabola"`), side by side; the same on the rendered stereo scenes (every pixel with an
+estimate and a true disparity).
 
 Speed: each method on 1024x768 pairs (the rendered scenes, at their geometry-derived search range, and a
 Middlebury pair resized to 1024x768 at 128 levels), OpenCV limited to 2 threads, median of 3 runs after a
@@ -105,6 +106,29 @@ def middlebury_table() -> dict:
     return table
 
 
+def rendered_subpixel_table() -> dict:
+    """Median |error| (px) of ours on the rendered stereo scenes, equiangular and parabola sub-pixel fits, over
+    the pixels that have an estimate and a true disparity."""
+    import numpy as np
+
+    import datasets
+    from pipeline.stereo import compute_disparity_detailed, disparity_range
+    from pipeline.study import rendered_stereo_scenes
+
+    table = {}
+    for ds in rendered_stereo_scenes(ROOT / "datasets" / "rendered"):
+        left, right = datasets.read_image(ds.left), datasets.read_image(ds.right)
+        truth = datasets.read_pfm(ds.disparity_true)
+        low, count, _ = disparity_range(ds)
+        row = {}
+        for subpixel in ("equiangular", "parabola"):
+            disparity = compute_disparity_detailed(left, right, low, count, subpixel=subpixel).disparity
+            evaluated = np.isfinite(disparity) & np.isfinite(truth)
+            row[f"{subpixel}_median_abs_error_px"] = round(float(np.median(np.abs(disparity - truth)[evaluated])), 3)
+        table[ds.name] = row
+    return table
+
+
 def speed() -> dict:
     pairs = {"middlebury-Motorcycle-resized": ROOT / "datasets" / "middlebury2014_Q" / "Motorcycle"}
     rendered = ROOT / "datasets" / "rendered"
@@ -135,6 +159,7 @@ def run() -> dict:
     timings = speed()
     return {
         "middlebury_q_bad2": table,
+        "rendered_subpixel": rendered_subpixel_table(),
         "ours_below_0_6_plain_on_every_scene": all(row["ratio"] <= 0.6 for row in table.values()),
         "per_1024x768_pair": timings,
         "target_seconds": 1.0,
