@@ -25,8 +25,9 @@ match would lie left of the right image and SGBM gives up on `num_disparities` c
    top the camera could see, and is mostly empty) first matches the whole range at half resolution, which
    tells where the scene's disparities actually lie, and then matches at full resolution over that range
    only (its measured extremes, 8 px of margin each side): on the rendered scenes 448 levels shrink to 176
-   and 304 to 160, with the full-resolution accuracy (median |error| 0.11-0.15 px instead of 0.21) for
-   0.43-0.63 s per pair instead of the half-resolution search's 0.36-0.37 s (`make bench`, 2 cores). Full
+   and 304 to 160, with the full-resolution accuracy (median |error| 0.08-0.14 px, 0.11-0.15 px with SGBM's
+   parabola, instead of 0.21) for 0.43-0.63 s per pair instead of the half-resolution search's 0.36-0.37 s
+   (`make bench`, 2 cores). Full
    resolution matters at a rock's edges: at half resolution the band that the left-right check rejects
    along the top of a rock, where the camera's ray grazes it, is twice as wide, and those are the points
    that tell how far back the rock reaches.
