@@ -9,11 +9,17 @@ match would lie left of the right image and SGBM gives up on `num_disparities` c
 2. pads both images left and right by the search range, so every column of the original image gets the
    full search range; a match that falls off the right image lands on replicated border pixels, which the
    left-right check then rejects instead of SGBM silently dropping the columns;
-3. re-estimates the sub-pixel part of every match by the equiangular fit instead of SGBM's parabola
-   (`equiangular_subpixel`: the parabola pulls matches on SGBM's absolute-difference costs towards whole
-   pixels; on the rendered rocks its error swung from -0.11 to +0.10 px with the true disparity's fraction,
-   and the equiangular fit brings the rock interiors' error spread (MAD) from 0.13-0.16 px to 0.10-0.145 px;
-   on Middlebury the median |error| of measured pixels goes from 0.18-0.25 px to 0.16-0.19 px);
+3. keeps SGBM's parabola for the sub-pixel part by default. `subpixel="equiangular"` re-estimates it by the
+   equiangular fit (`equiangular_subpixel`): the parabola pulls matches on SGBM's absolute-difference costs
+   towards whole pixels (on the rendered rocks its error swings from -0.11 to +0.10 px with the true
+   disparity's fraction), and the equiangular fit takes the median |error| from 0.11-0.15 to 0.08-0.14 px on
+   the rendered scenes and from 0.18-0.25 to 0.16-0.19 px on Middlebury's measured pixels (`make bench`,
+   topic stereo). It is not the default because the rocks' footprints got worse with it. Dense footprint-area
+   |error| p90 over six other draws of the rendered scenes' sensor noise: 13.2-18.3 % with the parabola,
+   14.7-20.1 % with the equiangular fit (worse in all six); on eight scenes rendered from other seeds,
+   20.1 % against 20.7 %. The likely reason (not isolated): the footprint hangs on the rows under each
+   rock's top silhouette, whose costs mix the rock and the ground behind and need not be V-shaped, and there
+   the fit's slope of 2 at whole pixels doubles the noise.
 4. keeps a measured disparity only where the left and the right matcher agree within `lr_tolerance` px
    and removes speckles (small islands that disagree with their surroundings by more than 2 px);
 5. fills rejected pixels from the edge-aware weighted-least-squares filter of cv2.ximgproc (guided by the
@@ -25,9 +31,8 @@ match would lie left of the right image and SGBM gives up on `num_disparities` c
    top the camera could see, and is mostly empty) first matches the whole range at half resolution, which
    tells where the scene's disparities actually lie, and then matches at full resolution over that range
    only (its measured extremes, 8 px of margin each side): on the rendered scenes 448 levels shrink to 176
-   and 304 to 160, with the full-resolution accuracy (median |error| 0.08-0.14 px, 0.11-0.15 px with SGBM's
-   parabola, instead of 0.21) for 0.43-0.63 s per pair instead of the half-resolution search's 0.36-0.37 s
-   (`make bench`, 2 cores). Full
+   and 304 to 160, with the full-resolution accuracy (median |error| 0.11-0.15 px instead of 0.21) for
+   0.43-0.63 s per pair instead of the half-resolution search's 0.36-0.37 s (`make bench`, 2 cores). Full
    resolution matters at a rock's edges: at half resolution the band that the left-right check rejects
    along the top of a rock, where the camera's ray grazes it, is twice as wide, and those are the points
    that tell how far back the rock reaches.
@@ -172,7 +177,7 @@ def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_d
                   block_size: int, lr_tolerance: float, wls_lambda: float, wls_sigma: float,
                   speckle_fraction: float, fill: bool, max_hole_fraction: float,
                   max_fill_px: float, uniqueness: int = 0, min_texture: float = 0.0,
-                  subpixel: str = "equiangular") -> StereoResult:
+                  subpixel: str = "parabola") -> StereoResult:
     import cv2.ximgproc as ximgproc
 
     height, width = left.shape[:2]
@@ -249,7 +254,7 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
                                max_hole_fraction: float = 0.01, max_fill_fraction: float = 0.03,
                                uniqueness: int = 0, min_texture: float = 0.0,
                                full_resolution_levels: int = FULL_RESOLUTION_LEVELS,
-                               subpixel: str = "equiangular") -> StereoResult:
+                               subpixel: str = "parabola") -> StereoResult:
     """`compute_disparity` with the confidence and the measured mask (see the module docstring).
 
     left, right: a rectified pair, uint8 RGB (H, W, 3) or grey (H, W), the same size.
@@ -258,7 +263,8 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     the disparities found (module docstring, step 6); where those span more than NARROWED_MAX_LEVELS, the
     near field keeps the half-resolution match and only the first FULL_RESOLUTION_LEVELS_FINE disparities
     (the far field) are matched at full resolution.
-    subpixel: "equiangular" (default; `equiangular_subpixel`) or "parabola" (SGBM's own, for comparison).
+    subpixel: "parabola" (SGBM's own, the default) or "equiangular" (`equiangular_subpixel`; module docstring,
+    step 3, says why it is not the default).
     """
     _check_pair(left, right)
     if subpixel not in ("equiangular", "parabola"):

@@ -4,9 +4,9 @@ bad-2.0: the share of non-occluded pixels (mask0nocc == 255, finite truth) whose
 2 px off, a pixel with no estimate counting as bad. Plain = pipeline.stereo.plain_sgbm (the issue's
 SGBM_3WAY, block 5, P1 8*25, P2 32*25, uniqueness 10, speckle 100/2, disp12MaxDiff 1); ours =
 pipeline.stereo.compute_disparity; both over the dataset's [stereo] range. Sub-pixel precision: the median
-|error| over the non-occluded pixels ours measured, with its equiangular sub-pixel estimate and with SGBM's
-parabola (`subpixel="parabola"`), side by side; the same on the rendered stereo scenes (every pixel with an
-estimate and a true disparity).
+|error| over the non-occluded pixels ours measured, with SGBM's parabola (the default) and with the
+equiangular sub-pixel fit (`subpixel="equiangular"`), side by side; the same on the rendered stereo scenes
+(every pixel with an estimate and a true disparity).
 
 Speed: each method on 1024x768 pairs (the rendered scenes, at their geometry-derived search range, and a
 Middlebury pair resized to 1024x768 at 128 levels), OpenCV limited to 2 threads, median of 3 runs after a
@@ -98,11 +98,11 @@ def middlebury_table() -> dict:
         plain = _bad_2(plain_sgbm(left, right, low, count), truth, mask)
         detailed = compute_disparity_detailed(left, right, low, count)
         ours = _bad_2(detailed.disparity, truth, mask)
-        parabola = compute_disparity_detailed(left, right, low, count, subpixel="parabola")
+        equiangular = compute_disparity_detailed(left, right, low, count, subpixel="equiangular")
         table[scene] = {"plain_sgbm_bad2_pct": round(100 * plain, 2), "ours_bad2_pct": round(100 * ours, 2),
                         "ratio": round(ours / plain, 3),
-                        "ours_median_abs_error_px": _median_abs_error(detailed, truth, mask),
-                        "ours_parabola_median_abs_error_px": _median_abs_error(parabola, truth, mask)}
+                        "ours_parabola_median_abs_error_px": _median_abs_error(detailed, truth, mask),
+                        "ours_equiangular_median_abs_error_px": _median_abs_error(equiangular, truth, mask)}
     return table
 
 
