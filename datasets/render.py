@@ -34,6 +34,8 @@ from datasets.load import read_document
 from datasets.pfm import write_pfm
 
 SV_RANGE = (20, 130)
+# Gaussian sensor noise of the rendered images, grey levels (8 bit).
+SENSOR_NOISE_SIGMA = 1.6
 
 
 @dataclass(frozen=True)
@@ -445,7 +447,7 @@ class Renderer:
         self.rock_albedo = np.zeros((len(scene.rocks) + 1, 3))
         for rock in scene.rocks:
             self.rock_albedo[rock.id] = rock.albedo
-        self.noise_sigma = 1.6
+        self.noise_sigma = SENSOR_NOISE_SIGMA
 
     def render(self, camera: Camera, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """uint8 RGB image, float32 depth (camera z, inf where nothing is hit), uint16 labels."""
@@ -543,8 +545,13 @@ def _matrix_toml(T: np.ndarray) -> str:
     return "[" + ", ".join(f"{float(v) + 0.0:.9g}" for v in np.asarray(T).ravel()) + "]"  # + 0.0: no "-0"
 
 
-def render_scene(spec: SceneSpec, out_dir: str | Path, *, overwrite: bool = True) -> Path:
-    """Render one scene into out_dir (a folder, created; written whole or not at all). Returns it."""
+def render_scene(spec: SceneSpec, out_dir: str | Path, *, overwrite: bool = True,
+                 noise_seed: int | None = None) -> Path:
+    """Render one scene into out_dir (a folder, created; written whole or not at all). Returns it.
+
+    noise_seed: draw the images' sensor noise from this seed instead of the scene's own: the same scene, truth
+    and noise level, another realisation of the noise (None: the shipped images).
+    """
     import cv2
 
     out_dir = Path(out_dir)
@@ -559,9 +566,10 @@ def render_scene(spec: SceneSpec, out_dir: str | Path, *, overwrite: bool = True
         multi = spec.views >= 2
         reference_index = len(scene.cameras) // 2 if multi else 0
         reference = scene.cameras[reference_index]
+        noise_rng = rng if noise_seed is None else np.random.default_rng([spec.seed, 3, int(noise_seed)])
         renders = []
         for camera in scene.cameras:
-            renders.append(renderer.render(camera, rng))
+            renders.append(renderer.render(camera, noise_rng))
         image_names = []
         if multi:
             (work / "images").mkdir()

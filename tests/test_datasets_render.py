@@ -146,6 +146,23 @@ def test_same_seed_same_files_other_seed_other_files(tmp_path):
     assert (first / "left.png").read_bytes() != (other / "left.png").read_bytes()
 
 
+def test_another_noise_seed_redraws_only_the_sensor_noise(tmp_path):
+    """The same scene with another draw of its sensor noise: truth, labels and true disparity unchanged; the
+    images differ by the difference of two independent draws (sigma sqrt(2) x SENSOR_NOISE_SIGMA)."""
+    from datasets.render import SENSOR_NOISE_SIGMA
+
+    spec = SceneSpec(name="n", seed=5, reach_m=1.0, rocks=4, width=320, height=240)
+    shipped = render_scene(spec, tmp_path / "shipped")
+    redrawn = render_scene(spec, tmp_path / "redrawn", noise_seed=1)
+    for name in ("truth.json", "labels.png", "disparity_true.pfm", "dataset.toml"):
+        assert (shipped / name).read_bytes() == (redrawn / name).read_bytes(), name
+    for name in ("left.png", "right.png"):
+        difference = read_image(shipped / name).astype(float) - read_image(redrawn / name).astype(float)
+        unclipped = (read_image(shipped / name) > 8) & (read_image(shipped / name) < 247)
+        assert abs(difference[unclipped].std() - np.sqrt(2) * SENSOR_NOISE_SIGMA) < 0.3, difference.std()
+        assert abs(difference[unclipped].mean()) < 0.1
+
+
 def test_multiview_scene_has_consistent_known_poses(tmp_path):
     import pycolmap
 

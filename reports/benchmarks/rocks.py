@@ -6,9 +6,12 @@ footprint-area relative error (|measured / truth - 1|, median and 90th percentil
 orientation error (medians). Twice: on Reconstructions from the exact disparity (disparity_true.pfm) and on the
 dense SGBM reconstruction (`pipeline.reconstruct.reconstruct`). The study by size class and range is included.
 
-Spread under sensor noise: the dense route again on copies of the scenes whose images carry as much Gaussian
-noise again as the renderer put in (sigma 1.6 grey levels, seeds 0..2): the footprint figures of 30 rocks hang
-on a few of them, and these runs show how far they move with the noise alone.
+Spread under sensor noise: the dense route again on the same scenes rendered with other draws of their sensor
+noise (`render_scene(noise_seed=1, 2, 3)`: the same rocks, truth and noise level): the footprint figures of 30
+rocks hang on a few of them, and these runs show how far they move with the noise alone.
+
+Held-out scenes: the same figures on eight scenes rendered at bench time from seeds that none of the
+segmentation, sizing or stereo choices was made on (HELD_OUT_SCENES): what to expect on scenes nobody tuned for.
 
 Speed, side by side in one run (shared machines are noisy, so read the ratios): per rock, the five-point method
 (`five_point_size`, mask -> five matches -> size and centroid), the point-cloud sizing (`cloud_size`), and the
@@ -89,36 +92,51 @@ def _speed(scenes) -> dict:
     }
 
 
-def _under_sensor_noise(scenes, sigma: float = 1.6, seeds=(0, 1, 2)) -> dict:
-    import shutil
+def _other_noise_realisations(scenes, seeds=(1, 2, 3)) -> dict:
     import tempfile
 
-    import cv2
-    import numpy as np
-
+    from datasets.render import SENSOR_NOISE_SIGMA, read_scene_list, render_scene
     from pipeline.study import evaluate_rendered, rendered_stereo_scenes
 
+    specs = {spec.name: spec for spec in read_scene_list(ROOT / "datasets" / "scenes.toml")}
     runs = {}
     for seed in seeds:
-        rng = np.random.default_rng(seed)
         with tempfile.TemporaryDirectory(prefix="touchability-noise-") as root:
             for dataset in scenes:
-                copy = Path(root) / Path(dataset.root).name
-                shutil.copytree(dataset.root, copy)
-                for image_path in (dataset.left, dataset.right):
-                    target = copy / Path(image_path).relative_to(dataset.root)
-                    image = cv2.imread(str(target), cv2.IMREAD_UNCHANGED).astype(np.float32)
-                    image += rng.normal(0.0, sigma, size=image.shape)
-                    cv2.imwrite(str(target), np.clip(np.rint(image), 0, 255).astype(np.uint8))
+                render_scene(specs[dataset.name], Path(root) / dataset.name, noise_seed=seed)
             result = evaluate_rendered(rendered_stereo_scenes(root), true_disparity=False)
         cloud = result["study"]["methods"]["cloud"]["all"]
-        runs[str(seed)] = {"recall": result["recall"], "rocks_scored": result["study"]["n_rocks"],
+        runs[str(seed)] = {"recall": result["recall"], "recall_stereo": result["recall_stereo"],
+                           "precision": result["precision"], "rocks_scored": result["study"]["n_rocks"],
                            **{key: cloud[key] for key in ("area_abs_rel_error_median", "area_abs_rel_error_p90",
                                                           "area_rel_error_median_signed")}}
     medians = [r["area_abs_rel_error_median"] for r in runs.values()]
     p90s = [r["area_abs_rel_error_p90"] for r in runs.values()]
-    return {"added_sigma_grey_levels": sigma, "renderer_sigma_grey_levels": 1.6, "seeds": runs,
+    return {"sensor_noise_sigma_grey_levels": SENSOR_NOISE_SIGMA, "noise_seeds": runs,
             "area_error_median_range": [min(medians), max(medians)], "area_error_p90_range": [min(p90s), max(p90s)]}
+
+
+# Scenes rendered at bench time from seeds that no choice of the segmentation, sizing or stereo was made on
+# (first evaluated on 2026-12-13, after those designs were fixed): (name, seed, reach_m, rocks).
+HELD_OUT_SCENES = tuple((f"rover-held-out-{seed}", seed, 2.3, 9) for seed in range(111, 115)) + \
+    tuple((f"bench-held-out-{seed}", seed, 1.0, 8) for seed in range(211, 215))
+
+
+def _held_out() -> dict:
+    import tempfile
+
+    from datasets.render import SceneSpec, render_scene
+    from pipeline.study import evaluate_rendered, rendered_stereo_scenes
+
+    with tempfile.TemporaryDirectory(prefix="touchability-held-out-") as root:
+        for name, seed, reach_m, rocks in HELD_OUT_SCENES:
+            render_scene(SceneSpec(name=name, seed=seed, reach_m=reach_m, rocks=rocks), Path(root) / name)
+        scenes = rendered_stereo_scenes(root)
+        exact = evaluate_rendered(scenes, true_disparity=True)
+        dense = evaluate_rendered(scenes, true_disparity=False)
+    return {"scenes": [{"name": name, "seed": seed, "reach_m": reach_m, "rocks": rocks}
+                       for name, seed, reach_m, rocks in HELD_OUT_SCENES],
+            "true_disparity": _summary(exact), "dense_sgbm": _summary(dense)}
 
 
 def run() -> dict:
@@ -137,6 +155,7 @@ def run() -> dict:
                     "orientation_error_deg_median_max": 1.0, "five_point_ms_per_rock_max": 1.0},
         "true_disparity": _summary(exact),
         "dense_sgbm": _summary(dense),
-        "dense_sgbm_under_sensor_noise": _under_sensor_noise(scenes),
+        "dense_sgbm_other_noise_realisations": _other_noise_realisations(scenes),
+        "held_out_scenes": _held_out(),
         "speed": _speed(scenes),
     }
