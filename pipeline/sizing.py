@@ -25,7 +25,7 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    Where the reconstruction says which disparities were measured and which filled (`measured`), only measured
    points make the outline: a filled pixel beside a rock (an occlusion) takes the rock's depth and widens it
    (dense SGBM on the shipped scenes: the outline of all points, completed with the true back, overshoots the
-   truth by 6.9 % median; of the measured points by 5.4 %; with the half-resolution near-field matching that
+   truth by 6.3 % median; of the measured points by 5.4 %; with the half-resolution near-field matching that
    `pipeline.stereo` used before, 6.2 % and 2.8 %). Each point is a pixel centre, so the outline lies
    half a pixel further out on every side: both sides grow by `pixel_size_m` (the pixel's footprint, z / f).
    **The hidden back.** Per slice along the (horizontal) viewing direction, the farthest visible point T is
@@ -47,20 +47,21 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    a fixed fraction of the grazing ray's run to the ground 3.9-8.8 % median for fractions 0.1-0.3 (not
    kept: the fraction would be fitted to these scenes); a circle fitted to the slice's profile behind its top
    9.0 % / 21 %; a free ellipsoid fitted to the visible points 19-66 % median (unconstrained behind);
-   this circle 3.9 % / 9.3 % / -2.5 % (dense SGBM: 5.3 % / 17.6 % / +4.0 %, where the outline of the measured
-   points completed with the true back would give 5.4 % / 12.0 % / +5.4 %: what is left on dense SGBM is the
+   this circle 3.9 % / 9.3 % / -2.5 % (dense SGBM: 6.2 % / 15.8 % / +4.1 %, where the outline of the measured
+   points completed with the true back would give 5.4 % / 11.7 % / +5.4 %: what is left on dense SGBM is the
    noise of the points at the outline, which pushes every extreme outwards, more than the hidden back. That
    noise sits in the top rows under each rock's silhouette, where the matching window takes in the ground
-   behind: median |disparity error| 0.19-0.52 px in the top three rows against 0.07-0.10 px inside the rock;
-   the true disparity in the top one or two rows alone would give 3.9-4.4 % / 12.7-14.8 %. Re-matching those
-   rows with a window that hangs below the pixel, inside the mask, slanted by the disparity gradient of the rows
-   beneath, halved their error (0.08-0.20 px) but moved the footprint only to 5.1 % / 15.5 % (one row) and to
-   6.1-6.8 % / 17-17.6 % (two or three rows): not kept. With SGBM's own (parabola) sub-pixel fit instead of
-   the equiangular one the circle gave 6.2 % / 15.8 %, and with the half-resolution near field of the earlier
-   stereo 9.4 % / 24.6 %: that matching lost the rows under each rock's top silhouette, where the grazing
-   point lies. The 90th percentile of 30 rocks rests on three or four of them: far rocks (3.4 m) move by
-   10-15 points between those two sub-pixel fits, in both directions, and with as much image noise again as
-   the renderer put in (3 seeds, `make bench`) the figures are 5.7-6.9 % / 18.9-20.6 %).
+   behind: median |disparity error| 0.35-0.49 px in the top row and 0.18-0.67 px in the next, against
+   0.09-0.11 px eight rows in; the true disparity in the top one or two rows alone would give 4.1-4.4 % /
+   14.3-14.8 %. Re-matching those rows with a window that hangs below the pixel, inside the mask, slanted by
+   the disparity gradient of the rows beneath, took their error from 0.20-0.53 px to 0.08-0.20 px (top three
+   rows), and on the shipped scenes gave 6.5 % / 15.2 %, 4.8 % / 14.6 % and 5.5 % / 16.0 % for one, two and
+   three rows; on the eight held-out scenes of `make bench` it was worse than without (8.1-10.3 % /
+   19.4-23.9 % against 7.5 % / 20.1 %): not kept.
+   With the half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching
+   lost the rows under each rock's top silhouette, where the grazing point lies. These figures are one draw
+   of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.3-6.7 % /
+   15.4-17.1 %, and on the held-out scenes (62 rocks) 7.5 % / 20.1 %, and 4.9 % / 15.8 % on exact disparity).
 3. **Height** = 99th percentile of the height above the local ground (robust to a stray point).
 4. **Centroid** = volume centroid of the exposed solid, taken as a height field: the points are binned on a
    ground grid (cell ~ 1/50 of the rock, >= 3 mm), each cell holds the highest point over it, holes inside the
