@@ -173,37 +173,42 @@ def _fillable_holes(measured: np.ndarray, max_hole_fraction: float, max_fill_px:
     return (~measured) & (small[labels] | (distance <= max_fill_px))
 
 
-def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_disparities: int, *,
-                  block_size: int, lr_tolerance: float, wls_lambda: float, wls_sigma: float,
-                  speckle_fraction: float, fill: bool, max_hole_fraction: float,
-                  max_fill_px: float, uniqueness: int = 0, min_texture: float = 0.0,
-                  subpixel: str = "parabola") -> StereoResult:
+def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_disparities: int,
+                  **options) -> StereoResult:
+    """One SGBM pass over min_disparity..min_disparity + num_disparities (`_match_from_zero`'s options).
+
+    The right image is shifted by min_disparity and searched over 0..num: the same costs, but the padding then
+    only needs the width of the range, not its far end (a narrow range far from 0 is common)."""
+    if min_disparity == 0:
+        return _match_from_zero(left, right, num_disparities, **options)
+    width = left.shape[1]
+    if min_disparity > 0:
+        shifted = cv2.copyMakeBorder(right, 0, 0, min_disparity, 0, cv2.BORDER_REPLICATE)[:, :width]
+    else:
+        shifted = cv2.copyMakeBorder(right, 0, 0, 0, -min_disparity, cv2.BORDER_REPLICATE)[:, -min_disparity:]
+    result = _match_from_zero(left, np.ascontiguousarray(shifted), num_disparities, **options)
+    result.disparity += np.float32(min_disparity)
+    return result
+
+
+def _match_from_zero(left: np.ndarray, right: np.ndarray, num_disparities: int, *,
+                     block_size: int, lr_tolerance: float, wls_lambda: float, wls_sigma: float,
+                     speckle_fraction: float, fill: bool, max_hole_fraction: float,
+                     max_fill_px: float, uniqueness: int = 0, min_texture: float = 0.0,
+                     subpixel: str = "parabola") -> StereoResult:
+    """SGBM over disparities 0..num_disparities, our left-right check, speckle filter and WLS fill."""
     import cv2.ximgproc as ximgproc
 
     height, width = left.shape[:2]
-    if min_disparity != 0:
-        # Shift the right image by min_disparity and search 0..num: the same costs, but the padding below
-        # then only needs the width of the range, not its far end (a narrow range far from 0 is common).
-        if min_disparity > 0:
-            shifted = cv2.copyMakeBorder(right, 0, 0, min_disparity, 0, cv2.BORDER_REPLICATE)[:, :width]
-        else:
-            shifted = cv2.copyMakeBorder(right, 0, 0, 0, -min_disparity, cv2.BORDER_REPLICATE)[:, -min_disparity:]
-        result = _single_scale(left, np.ascontiguousarray(shifted), 0, num_disparities, block_size=block_size,
-                               lr_tolerance=lr_tolerance, wls_lambda=wls_lambda, wls_sigma=wls_sigma,
-                               speckle_fraction=speckle_fraction, fill=fill, max_hole_fraction=max_hole_fraction,
-                               max_fill_px=max_fill_px, uniqueness=uniqueness, min_texture=min_texture,
-                               subpixel=subpixel)
-        result.disparity += np.float32(min_disparity)
-        return result
     channels = 1 if left.ndim == 2 else left.shape[2]
     num_disparities = _round16(num_disparities)
-    pad = max(abs(min_disparity), abs(min_disparity + num_disparities)) + block_size
+    pad = num_disparities + block_size
     padded_left = cv2.copyMakeBorder(left, 0, 0, pad, pad, cv2.BORDER_REPLICATE)
     padded_right = cv2.copyMakeBorder(right, 0, 0, pad, pad, cv2.BORDER_REPLICATE)
     area = block_size * block_size * channels
     # Our own left-right check and speckle filter replace SGBM's, which would punch holes before the fill.
     matcher = cv2.StereoSGBM_create(
-        minDisparity=int(min_disparity), numDisparities=num_disparities, blockSize=block_size,
+        minDisparity=0, numDisparities=num_disparities, blockSize=block_size,
         P1=8 * area, P2=32 * area, disp12MaxDiff=-1, uniquenessRatio=int(uniqueness), speckleWindowSize=0,
         preFilterCap=63, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
     right_matcher = ximgproc.createRightMatcher(matcher)
@@ -212,7 +217,7 @@ def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_d
     if subpixel == "equiangular":
         disp_left, disp_right = equiangular_subpixel(disp_left), equiangular_subpixel(disp_right)
 
-    measured = _left_right_consistent(disp_left, disp_right, min_disparity, lr_tolerance)[:, pad:pad + width]
+    measured = _left_right_consistent(disp_left, disp_right, 0, lr_tolerance)[:, pad:pad + width]
     if min_texture > 0:
         # A blank patch (a black backdrop, a saturated sky) matches anywhere: no measurement there.
         gray = _gray(left).astype(np.float32)
@@ -238,7 +243,7 @@ def _single_scale(left: np.ndarray, right: np.ndarray, min_disparity: int, num_d
     # wall, the left border) within `max_fill_px` of a measurement. Deep inside a large hole the filter
     # only extrapolates, so those pixels stay without an estimate.
     fillable = _fillable_holes(is_measured, max_hole_fraction, max_fill_px)
-    in_range = (filled >= min_disparity - 0.5) & (filled <= min_disparity + num_disparities)
+    in_range = (filled >= -0.5) & (filled <= num_disparities)
     disparity = np.where(is_measured, measured, np.where(fillable & in_range, filled, np.nan)).astype(np.float32)
     confidence = np.where(is_measured, np.maximum(confidence, 0.5), np.minimum(confidence, 0.5)).astype(np.float32)
     filled_fraction = float(np.mean(~is_measured & np.isfinite(disparity)))
@@ -307,8 +312,8 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
                                  interpolation=cv2.INTER_NEAREST).astype(bool)
     fine_levels = _round16(min(FULL_RESOLUTION_LEVELS_FINE, full_resolution_levels))
     fine = _single_scale(left, right, min_disparity, fine_levels, **options)
-    # The fine search only reaches min + full_resolution_levels; trust it where the coarse map says the
-    # surface lies comfortably inside that range.
+    # The fine search only reaches min + fine_levels; trust it where the coarse map says the surface lies
+    # comfortably inside that range.
     limit = min_disparity + fine_levels - 4
     # A fine match stands only where the coarse search, which saw the whole range, agrees with it (within
     # its own precision, 2 px at full scale, plus one): a surface beyond the fine range can still find a
