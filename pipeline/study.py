@@ -249,7 +249,9 @@ def evaluate_rendered(datasets, *, true_disparity: bool, min_visible_px: int = 4
         targets = measure_targets(rec, segmentation)
         seconds["measure"] += time.perf_counter() - started
         labels = _read_labels(dataset.labels)
-        seen_by_right = match_inside_right(read_pfm(dataset.disparity_true))
+        # rec.disparity is the truth itself in exact mode (only non-positive values set to NaN, which no rock
+        # pixel has): no second read of the file.
+        seen_by_right = match_inside_right(rec.disparity if true_disparity else read_pfm(dataset.disparity_true))
         result = evaluate_scene(targets, labels, dataset.truth, min_visible_px, seen_by_right)
         for row in result["rows"]:
             row["scene"] = dataset.name

@@ -14,6 +14,7 @@ returned list's `.notes` for the scene).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -76,7 +77,7 @@ def _cylinder_on_the_ground(segmentation: Segmentation):
     from fuzzy import WorkspaceCylinder
 
     default = WorkspaceCylinder()
-    if getattr(segmentation.ground, "tilted", False):
+    if segmentation.ground.tilted:
         return default
     axis = np.array([default.centre_right_m, default.centre_ahead_m, 0.0])
     ground = segmentation.ground
@@ -87,8 +88,7 @@ def _cylinder_on_the_ground(segmentation: Segmentation):
         point = axis + [0.0, 0.0, z]
         slope = float(ground.local_normal(point)[2]) or 1.0
         z -= float(ground.height(point)[0]) / slope
-    return WorkspaceCylinder(centre_ahead_m=default.centre_ahead_m, centre_right_m=default.centre_right_m,
-                             diameter_m=default.diameter_m, height_m=default.height_m, base_z_m=z)
+    return dataclasses.replace(default, base_z_m=z)
 
 
 def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv: float = 0.0) -> TargetList:

@@ -65,7 +65,7 @@ def run_dataset(path: str, out_root: str, settings: dict, progress: Callable[[st
 def fingerprint(dataset, settings: dict) -> str:
     """sha256 of the dataset's inputs (and truth), the settings that change results and the project's code."""
     truth = hashlib.sha256()
-    for path in (getattr(dataset, "truth_file", None), dataset.labels):  # the truth matched into results.json
+    for path in (dataset.truth_file, dataset.labels):  # the truth matched into results.json
         if path is not None and Path(path).is_file():
             truth.update(Path(path).read_bytes())
     key = {"inputs": dataset.fingerprint(), "truth": truth.hexdigest(),
@@ -109,17 +109,10 @@ def _run_loaded(dataset, out_dir: Path, settings: dict, stage: "_Stages") -> dic
         stage.done()
         return {"name": dataset.name, "status": "skipped", "out_dir": str(out_dir), **_counts(out_dir)}
 
-    import open3d as o3d
-
     from pipeline.reconstruct import reconstruct
     from pipeline.segment import segment_rocks
 
-    import cv2
-
-    # Fixed seeds: Open3D's RANSAC plane fits, and OpenCV's global RNG, which cv2.grabCut's k-means start
-    # draws from (the segmentation snaps masks with GrabCut): unseeded, two runs differ by a few pixels.
-    o3d.utility.random.seed(0)
-    cv2.setRNGSeed(0)
+    # Deterministic: the segmentation seeds Open3D's RANSAC and OpenCV's RNG (GrabCut) right before each use.
     stage("reconstruct")
     reconstruction = reconstruct(dataset)
     stage("segment")
