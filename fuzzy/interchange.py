@@ -11,8 +11,8 @@ What the formats cannot say natively is carried in comments that other readers s
 Inference operators: AND min or product (.fis AndMethod='min'/'prod', FCL AND : MIN / PROD), accumulation max or
 sum, and the rule weight (.fis "(w)" on each rule line, FCL "WITH w"). The formats' sum is not quite ours: MATLAB's
 AggMethod='sum' adds the implied (clipped) output sets rule by rule, and FCL's ACCU : BSUM is the bounded sum
-min(1, a + b), while skfuzzy (and this package) adds the rules' strengths and clips once. With the shipped 1e-9
-weights every clipped area is linear in the strength to ~1e-9 and no sum comes near 1, so the three agree to ~1e-9
+min(1, a + b), while skfuzzy (and this package) adds the rules' strengths and clips once. With the shipped 1e-6
+weights every clipped area is linear in the strength to ~1e-6 and no sum comes near 1, so the three agree to ~1e-6
 relative; the files mark our reading (`% touchability-accumulation: strength-sum`) and the reader takes 'sum' /
 BSUM / NSUM as it. Only one weight shared by every rule is supported (the spec has one).
 MATLAB membership functions are single trimf/trapmf shapes, so an orientation set made of two mirrored triangles

@@ -81,7 +81,8 @@ class Variable:
         table = np.stack([t.sample(grid) for t in self.terms], axis=1)
         # A vertex written on the grid (94.8) and the grid point (948 * 0.1) differ in the last bit, which leaves
         # memberships like 1e-14 at a foot. Harmless with full-height cuts, but the additive system's cuts are
-        # ~1e-9 (rule weights), where such a sliver over a whole grid step moves skfuzzy's centroid by ~1e-5 %.
+        # tiny (~1e-6, the rule weight), where such a sliver over a whole grid step moves skfuzzy's centroid
+        # (measured at the earlier 1e-9 weight: ~1e-5 %).
         table[np.abs(table) < SNAP] = 0.0
         table[np.abs(table - 1.0) < SNAP] = 1.0
         return table

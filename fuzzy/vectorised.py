@@ -213,7 +213,7 @@ def _centroid_closed_form(c: np.ndarray, tris: np.ndarray, grid: np.ndarray) -> 
     for k, (l, p, r) in enumerate(tris):
         # A triangle clipped at c is the triangle less its cap, a similar triangle of height u = 1 - c whose
         # base runs from l + c(p - l) to r - c(r - p).
-        # 1 - u^2 written as c(2 - c): the shipped cuts are ~1e-9 (rule weights), where 1 - u^2 would lose 7 digits.
+        # 1 - u^2 written as c(2 - c): the shipped cuts are ~1e-6 (the rule weight), where 1 - u^2 would lose 6 digits.
         ck = c[k]
         u2 = (1.0 - ck) ** 2
         area += 0.5 * (r - l) * ck * (2.0 - ck)
