@@ -9,7 +9,10 @@ Matching measured rocks to truth rocks (shared by the reports):
 `sizing_study(rows)`: each row is one matched rock, a dict with
     truth_area_cm2, truth_distance_cm, truth_orientation_deg  (truth)
     <method>_area_cm2, <method>_distance_cm, <method>_orientation_deg  for method in ("five_point", "cloud")
-(missing or NaN values are skipped). Errors: area relative error (measured / truth - 1; medians of its absolute
+and optionally `cut` (True: the target was flagged as cut by the image border or the edge of the right camera's
+view, so its size is a lower bound; missing: False). Missing or NaN values are skipped. Each method's figures
+come over all rows (`all`), over the rows not flagged cut (`uncut`: the sizes the tool states as measured), by
+size class and by range. Errors: area relative error (measured / truth - 1; medians of its absolute
 value and of its sign), distance absolute error (cm), orientation absolute error (deg, wrapped to +-180).
 Size classes split at 225 and 450 cm^2 (half-way between the paper's small 10x15, medium 20x15 and big 30x20 cm
 rocks); range classes at 100 and 170 cm from the shoulder.
@@ -104,6 +107,7 @@ def sizing_study(rows: list[dict], size_classes=SIZE_CLASSES, range_classes=RANG
     truth_range = np.array([float(r.get("truth_distance_cm", np.nan)) for r in rows])
     by_size, by_range = _classes(truth_area, size_classes), _classes(truth_range, range_classes)
     everything = np.ones(len(rows), dtype=bool)
+    uncut = ~np.array([bool(r.get("cut", False)) for r in rows], dtype=bool)
     result = {"n_rocks": len(rows),
               "size_classes_cm2": {name: [lo, None if np.isinf(hi) else hi] for name, lo, hi in size_classes},
               "range_classes_cm": {name: [lo, None if np.isinf(hi) else hi] for name, lo, hi in range_classes},
@@ -112,6 +116,7 @@ def sizing_study(rows: list[dict], size_classes=SIZE_CLASSES, range_classes=RANG
         errors = _errors(rows, method)
         result["methods"][method] = {
             "all": _stats(errors, everything),
+            "uncut": _stats(errors, uncut),
             "by_size": {name: _stats(errors, sel) for name, sel in by_size.items()},
             "by_range": {name: _stats(errors, sel) for name, sel in by_range.items()},
         }
@@ -133,7 +138,7 @@ def target_row(target, truth_rock) -> dict:
         "cloud_area_cm2": float(target.size_cloud_cm2),
         "cloud_distance_cm": float(target.distance_cm),
         "cloud_orientation_deg": float(target.orientation_deg),
-        "pixel_count": int(target.pixel_count),
+        "pixel_count": int(target.pixel_count), "cut": bool(target.touches_border),
     }
 
 

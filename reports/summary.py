@@ -82,7 +82,7 @@ def study_rows(rows: list[dict]) -> list[dict]:
              "five_point_distance_cm": number(r.get("distance_five_point_cm")),
              "five_point_orientation_deg": number(r.get("orientation_five_point_deg")),
              "cloud_area_cm2": number(r.get("size_cloud_cm2")), "cloud_distance_cm": number(r.get("distance_cm")),
-             "cloud_orientation_deg": number(r.get("orientation_deg"))}
+             "cloud_orientation_deg": number(r.get("orientation_deg")), "cut": bool(r.get("touches_border"))}
             for r in rows if r.get("truth_area_cm2") is not None]
 
 

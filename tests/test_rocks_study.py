@@ -34,6 +34,18 @@ def test_study_gives_each_methods_errors_by_size_and_range():
     assert five["by_size"]["medium"]["area_rel_error_median_signed"] == pytest.approx(-0.2)
 
 
+def test_uncut_figures_leave_out_the_rocks_flagged_as_cut():
+    """A rock cut by the border or the edge of the right camera's view has a lower-bound size: `uncut` is over
+    the others, `all` over every row."""
+    rows = [row(100, 80, 100, 110), row(200, 80, 200, 180), row(300, 80, 300, 60)]
+    rows[2]["cut"] = True
+    cloud = sizing_study(rows)["methods"]["cloud"]
+    assert cloud["all"]["n"] == 3 and cloud["uncut"]["n"] == 2
+    assert cloud["uncut"]["area_abs_rel_error_p90"] == pytest.approx(0.1)
+    assert cloud["all"]["area_abs_rel_error_p90"] > 0.6  # the cut rock's -80 % is in `all`
+    assert sizing_study(rows[:2])["methods"]["cloud"]["uncut"] == sizing_study(rows[:2])["methods"]["cloud"]["all"]
+
+
 def test_study_skips_missing_values_and_handles_no_rows():
     rows = [row(100, 80, float("nan"), 110), row(200, 80, 180, 220)]
     study = sizing_study(rows)
@@ -86,7 +98,7 @@ def test_recall_over_rocks_both_cameras_see_leaves_out_what_only_the_left_camera
     truth = [SimpleNamespace(id=k, footprint_area_m2=0.01, centroid_arm_m=[0.0, 1.0, -0.5]) for k in (1, 2)]
     target = SimpleNamespace(mask=labels == 1, id=1, size_five_point_cm2=90.0, distance_five_point_cm=112.0,
                              orientation_five_point_deg=0.0, size_cloud_cm2=95.0, distance_cm=111.0,
-                             orientation_deg=0.0, pixel_count=750)
+                             orientation_deg=0.0, pixel_count=750, touches_border=False)
     result = evaluate_scene([target], labels, truth, min_visible_px=400, seen_by_right=seen_by_right)
     assert result["recall"] == 0.5 and result["recall_stereo"] == 1.0
     assert result["outside_right"] == [2] and result["precision"] == 1.0
