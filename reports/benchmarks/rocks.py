@@ -10,8 +10,12 @@ Spread under sensor noise: the dense route again on the same scenes rendered wit
 noise (`render_scene(noise_seed=1, 2, 3)`: the same rocks, truth and noise level): the footprint figures of 30
 rocks hang on a few of them, and these runs show how far they move with the noise alone.
 
-Held-out scenes: the same figures on eight scenes rendered at bench time from seeds that none of the
+Held-out scenes: the same figures on sixteen scenes rendered at bench time from seeds that none of the
 segmentation, sizing or stereo choices was made on (HELD_OUT_SCENES): what to expect on scenes nobody tuned for.
+
+Every footprint figure comes twice: over all matched rocks (`cloud`) and over those not flagged as cut by the
+image border or the edge of the right camera's view (`cloud_uncut`): a cut rock's size is a lower bound, and
+the tool says so; the bounds are read on `cloud`, the stricter count.
 
 Speed, side by side in one run (shared machines are noisy, so read the ratios): per rock, the five-point method
 (`five_point_size`, mask -> five matches -> size and centroid), the point-cloud sizing (`cloud_size`), and the
@@ -33,7 +37,8 @@ def _summary(result: dict) -> dict:
     return {
         "recall": result["recall"], "recall_stereo": result["recall_stereo"], "precision": result["precision"],
         "rocks_scored": result["study"]["n_rocks"],
-        "cloud": methods["cloud"]["all"], "five_point": methods["five_point"]["all"],
+        "cloud": methods["cloud"]["all"], "cloud_uncut": methods["cloud"]["uncut"],
+        "five_point": methods["five_point"]["all"],
         "by_size": {m: methods[m]["by_size"] for m in methods},
         "by_range": {m: methods[m]["by_range"] for m in methods},
         "scenes": [{k: s[k] for k in ("scene", "recall", "recall_stereo", "precision", "missed", "outside_right",
@@ -117,9 +122,10 @@ def _other_noise_realisations(scenes, seeds=(1, 2, 3)) -> dict:
 
 
 # Scenes rendered at bench time from seeds that no choice of the segmentation, sizing or stereo was made on
-# (first evaluated on 2026-12-13, after those designs were fixed): (name, seed, reach_m, rocks).
-HELD_OUT_SCENES = tuple((f"rover-held-out-{seed}", seed, 2.3, 9) for seed in range(111, 115)) + \
-    tuple((f"bench-held-out-{seed}", seed, 1.0, 8) for seed in range(211, 215))
+# (seeds 111-114 and 211-214 first evaluated on 2026-12-13, after those designs were fixed; 311-314 and 411-414
+# added the same day, after the next round of trials, none of which was kept): (name, seed, reach_m, rocks).
+HELD_OUT_SCENES = tuple((f"rover-held-out-{seed}", seed, 2.3, 9) for seed in (*range(111, 115), *range(311, 315))) \
+    + tuple((f"bench-held-out-{seed}", seed, 1.0, 8) for seed in (*range(211, 215), *range(411, 415)))
 
 
 def _held_out() -> dict:
