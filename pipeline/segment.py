@@ -38,6 +38,12 @@ The recipe (every choice is a keyword of `segment_rocks`):
 7. **Shadows.** A shadow is dark ground: in 3-D it lies on the ground, so the height test removes it (test).
 8. **Tiny clusters.** Dropped when smaller than `min_pixels` pixels or `min_size_m` (5 cm) across, measured as
    the longer side of the horizontal bounding box of the rock's points. A note counts what was dropped.
+   The floor holds for a rock cut by the image border or the edge of the right camera's view as well, though
+   what is seen of such a rock is only a lower bound on its size: waiving it for rocks cut by the right
+   camera's view found one more rock on the shipped scenes (dense SGBM, bench-stereo-a rock 4: 113 px, 3.4 cm
+   across inside that view; recall 30 to 31 of 33, no false target, nothing changed on sixteen held-out
+   scenes), but on Middlebury Adirondack it kept six band-edge fragments of 40-120 px (23 to 29 targets; 32
+   when waived at the image border too).
    Also dropped: low, wide regions, whose height is under `min_height_ratio` (0.12) of their horizontal
    extent: a terrain swell the ground model did not follow (typically at the image's edges), not a rock (loose
    rocks stand at least ~1/5 as tall as they are wide). This is judged on each above-ground region before the

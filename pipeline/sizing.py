@@ -56,12 +56,21 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    14.3-14.8 %. Re-matching those rows with a window that hangs below the pixel, inside the mask, slanted by
    the disparity gradient of the rows beneath, took their error from 0.20-0.53 px to 0.08-0.20 px (top three
    rows), and on the shipped scenes gave 6.5 % / 15.2 %, 4.8 % / 14.6 % and 5.5 % / 16.0 % for one, two and
-   three rows; on the eight held-out scenes of `make bench` it was worse than without (8.1-10.3 % /
-   19.4-23.9 % against 7.5 % / 20.1 %): not kept.
+   three rows; on the first eight held-out scenes of `make bench` (seeds 111-114, 211-214) it was worse
+   than without (8.1-10.3 % / 19.4-23.9 % against 7.5 % / 20.1 %): not kept.
+   Also tried on dense SGBM and not kept, each scored on the shipped scenes, three other noise draws and sixteen
+   held-out scenes: the top two rows' disparity replaced by that of the rows beneath (held constant:
+   5.4 % / 15.0 % shipped but 11.0 % / 26.3 % and 6.4 % / 23.0 % on the two sets of eight held-out scenes;
+   extrapolated linearly: worse everywhere); a robust slice top (the highest median height over 3 or 5 mm bins) or
+   grazing point (the median of the three farthest points), which only moved the signed error (shipped +4.1 % to
+   +0.3..+2.4 %) and made exact disparity worse (3.9 % / 9.3 % to 4.6-8.0 % / 10.6-16.9 %); and the circle's slope
+   at T taken from the visible profile instead of the ray, which overshoots by 10-26 % median even on exact
+   disparity (the profile flattens before its outline).
    With the half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching
    lost the rows under each rock's top silhouette, where the grazing point lies. These figures are one draw
    of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.3-6.7 % /
-   15.4-17.1 %, and on the held-out scenes (62 rocks) 7.5 % / 20.1 %, and 4.9 % / 15.8 % on exact disparity).
+   15.4-17.1 %, and on the sixteen held-out scenes of `make bench` (124 rocks) 8.7 % / 23.5 %, and 4.9 % /
+   16.1 % on exact disparity).
 3. **Height** = 99th percentile of the height above the local ground (robust to a stray point).
 4. **Centroid** = volume centroid of the exposed solid, taken as a height field: the points are binned on a
    ground grid (cell ~ 1/50 of the rock, >= 3 mm), each cell holds the highest point over it, holes inside the

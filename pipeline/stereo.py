@@ -41,6 +41,18 @@ match would lie left of the right image and SGBM gives up on `num_disparities` c
    disparities), which needs every pixel of disparity precision, is matched at full resolution: a near
    rock at 200 px keeps 0.1 % relative precision at half resolution, a far one at 20 px would not.
 
+Not kept: other aggregation paths. SGBM_3WAY aggregates along paths that all come from above (one pass, top to
+bottom), so in the rows under a rock's top silhouette the ground behind pulls the disparity down: on the rendered
+scenes (the four shipped and eight held-out), median error -0.23 px in the top row, -0.18 px in the next, -0.03 px
+inside. The 8-path MODE_HH removes that bias (+0.07, +0.01, -0.01 px) and measures more of the top row (78 % against
+70 %), MODE_HH4 nearly so; but they take 2.8 and 1.5 s per pair against 0.53 s (the target is 1 s), and the rocks'
+dense footprint-area |error| did not improve consistently: median / p90 over the 154 rocks of twenty scenes (shipped
+and sixteen held-out) 6.9 / 22.9 % (HH) and 7.1 / 21.1 % (HH4) against 8.2 / 21.9 %. Matching the right view upside
+down (its paths then come from below) and averaging the two views' consistent disparities keeps the time (0.57 s)
+and removes the bias too (-0.02 px in the top row), and Middlebury's median |error| drops (0.20 / 0.25 / 0.18 / 0.19
+to 0.16 / 0.19 / 0.17 / 0.19 px), but fewer pixels are measured (Adirondack 87 % to 80 %) and the footprints stay
+where they are (8.2 / 22.0 %).
+
 All steps are whole-array OpenCV / NumPy operations: no Python loop over pixels.
 """
 from __future__ import annotations
