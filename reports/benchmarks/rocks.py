@@ -123,7 +123,7 @@ def _other_noise_realisations(scenes, seeds=(1, 2, 3)) -> dict:
 
 # Scenes rendered at bench time from seeds that no choice of the segmentation, sizing or stereo was made on
 # (seeds 111-114 and 211-214 first evaluated on 2026-12-13, after those designs were fixed; 311-314 and 411-414
-# added the same day, after the next round of trials, none of which was kept): (name, seed, reach_m, rocks).
+# added the same day: they scored the next round of trials, none of which was kept): (name, seed, reach_m, rocks).
 HELD_OUT_SCENES = tuple((f"rover-held-out-{seed}", seed, 2.3, 9) for seed in (*range(111, 115), *range(311, 315))) \
     + tuple((f"bench-held-out-{seed}", seed, 1.0, 8) for seed in (*range(211, 215), *range(411, 415)))
 
