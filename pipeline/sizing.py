@@ -65,7 +65,10 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    grazing point (the median of the three farthest points), which only moved the signed error (shipped +4.1 % to
    +0.3..+2.4 %) and made exact disparity worse (3.9 % / 9.3 % to 4.6-8.0 % / 10.6-16.9 %); and the circle's slope
    at T taken from the visible profile instead of the ray, which overshoots by 10-26 % median even on exact
-   disparity (the profile flattens before its outline).
+   disparity (the profile flattens before its outline). Nor did filled points in the outline (all of them, or
+   those in the top 2-4 rows: 8.9 % / 24.4 % against 8.2 % / 21.9 % over 154 rocks), or Open3D's statistical
+   outlier removal before sizing (20 neighbours, 2 sigma), which strips the sparse grazing rows first (exact
+   disparity 16.4 % / 27.6 %).
    With the half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching
    lost the rows under each rock's top silhouette, where the grazing point lies. These figures are one draw
    of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.3-6.7 % /

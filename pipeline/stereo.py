@@ -51,7 +51,8 @@ and sixteen held-out) 6.9 / 22.9 % (HH) and 7.1 / 21.1 % (HH4) against 8.2 / 21.
 down (its paths then come from below) and averaging the two views' consistent disparities keeps the time (0.57 s)
 and removes the bias too (-0.02 px in the top row), and Middlebury's median |error| drops (0.20 / 0.25 / 0.18 / 0.19
 to 0.16 / 0.19 / 0.17 / 0.19 px), but fewer pixels are measured (Adirondack 87 % to 80 %) and the footprints stay
-where they are (8.2 / 22.0 %).
+where they are (8.2 / 22.0 %). Halving P2 (16 x the block area instead of 32) gave 6.8 / 19.9 % over those rocks but
+lost a rock and 1.6 points of median on the first eight held-out scenes.
 
 All steps are whole-array OpenCV / NumPy operations: no Python loop over pixels.
 """
