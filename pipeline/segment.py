@@ -26,6 +26,14 @@ The recipe (every choice is a keyword of `segment_rocks`):
    apart into two or more parts, each of at least `min_pixels` pixels and standing at least `prominence_m`
    above that level, the parts are seeds and the rest of the component goes to its nearest seed (a watershed
    on height, approximated), recursively.
+   Not solved: a small rock leaning on a bigger one. In rover-stereo-b rock 3 leans on rock 2, and the saddle
+   between them is only 0.6-0.9 cm under rock 3's top, on exact disparity too, so they stay one target. Two
+   more cues were measured on every part that stands 0.5-2 cm above its saddle (levels of 2.5 mm, dense SGBM,
+   the shipped and sixteen held-out scenes: 4 candidate parts between two rocks, 41 within one rock). The
+   first was the concavity between planes fitted on either side of the parting line. The depth noise is as
+   large as a 7 px patch, so single rocks came out as concave as the pair. The second was the depth of the
+   saddle under the straight line between the two tops: 1.3 and 3.2 cm for the two pairs, up to 3.6 cm within
+   single rocks. Neither cue separates them.
 6. **Rock base.** Cores grow (geodesically, never across a depth jump) into neighbouring pixels higher than
    max(`low_threshold_m`, 1.5 sigma_z): the low rim of a rock below the core threshold belongs to the rock,
    which matters for its footprint. Holes in a rock mask (pixels without an estimate) are filled.
@@ -37,7 +45,15 @@ The recipe (every choice is a keyword of `segment_rocks`):
    pixels that took the background's depth lie apart from the rock and would stretch its footprint.
 7. **Shadows.** A shadow is dark ground: in 3-D it lies on the ground, so the height test removes it (test).
 8. **Tiny clusters.** Dropped when smaller than `min_pixels` pixels or `min_size_m` (5 cm) across, measured as
-   the longer side of the horizontal bounding box of the rock's points. A note counts what was dropped.
+   the length of the footprint rectangle that the rock's target will report (`pipeline.sizing.cloud_size`, its
+   hidden back completed). A note counts what was dropped. The visible points alone fall short along the view
+   by the hidden back: judged on their bounding box (as before), rocks of 5.9-6.9 cm were dropped, and the
+   reported length of a kept rock could be under the floor. Judged on the footprint, on the sixteen held-out
+   scenes of `make bench` (131 rocks >= 400 px) recall went from 94.7 % to 95.4 % (dense SGBM) and from 94.7 %
+   to 97.7 % (exact disparity), nothing changed on the shipped scenes or three other noise draws, and one
+   more target is a second piece of a rock under the 400 px cut (bench-b-414 rock 4, 391 px, split in two);
+   Middlebury Adirondack gets two more objects of 5.1-5.2 cm (130-136 px, 3.4-3.7 cm high); ArtL loses one
+   whose points spanned 5 cm but whose footprint rectangle does not.
    The floor holds for a rock cut by the image border or the edge of the right camera's view as well, though
    what is seen of such a rock is only a lower bound on its size: waiving it for rocks cut by the right
    camera's view found one more rock on the shipped scenes (dense SGBM, bench-stereo-a rock 4: 113 px, 3.4 cm
@@ -427,6 +443,23 @@ def _components(mask: np.ndarray, cut_right: np.ndarray, cut_down: np.ndarray) -
     return int(labels.max()), labels
 
 
+def _footprint_sizer(rec: Reconstruction, ground: GroundModel, camera_frame: bool):
+    """A function (points, measured, depths of the mask's pixels) -> the longer side (m) of the footprint
+    rectangle that `pipeline.targets` will report for that rock: `pipeline.sizing.cloud_size` with the same
+    arguments, the hidden back completed where there is an arm frame."""
+    from pipeline.sizing import cloud_size, pixel_size_at, seen_through_test  # sizing builds on GroundModel
+
+    camera = None if camera_frame else rec.T_arm_from_camera[:3, 3]
+    seen_through = None if camera_frame else seen_through_test(rec.points_camera, rec.T_arm_from_camera,
+                                                                rec.intrinsics)
+
+    def length_m(points: np.ndarray, measured, depths: np.ndarray) -> float:
+        return cloud_size(points, ground, camera_arm_m=camera, pixel_size_m=pixel_size_at(depths, rec.intrinsics.fx),
+                          seen_through=seen_through, measured=measured).length_m
+
+    return length_m
+
+
 def _split_by_height(region: np.ndarray, heights: np.ndarray, cut_right, cut_down, level0: float,
                      min_pixels: int, prominence_m: float, depth: int = 0) -> list[np.ndarray]:
     """Split one connected region into rocks where it falls apart at a higher level (touching rocks)."""
@@ -579,6 +612,7 @@ def segment_rocks(
     labels = _grow_by_piece(labels, weak, cut_right, cut_down, grow_px)
 
     rocks: list[RockSegment] = []
+    footprint = None  # built on first use (the free-space test reads the whole depth map once)
     dropped_small = dropped_unmeasured = 0
     first_pixel = []
     # Each rock is worked on in a window around it (its box plus GrabCut's band), never on the whole image.
@@ -620,9 +654,12 @@ def segment_rocks(
             dropped_unmeasured += 1
             continue
         extent = np.ptp(ground.in_plane(rock_points), axis=0).max()
-        if extent < min_size_m:
-            dropped_small += 1
-            continue
+        if min_size_m > 0:
+            if footprint is None:
+                footprint = _footprint_sizer(rec, ground, camera_frame)
+            if footprint(rock_points, rock_measured, depth[window][mask]) < min_size_m:
+                dropped_small += 1
+                continue
         rock_heights = heights[window][inside]
         rock_height = float(np.nanmax(rock_heights)) if np.isfinite(rock_heights).any() else 0.0
         if rock_height < min_height_ratio * extent:

@@ -72,8 +72,8 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    With the half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching
    lost the rows under each rock's top silhouette, where the grazing point lies. These figures are one draw
    of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.3-6.7 % /
-   15.4-17.1 %, and on the sixteen held-out scenes of `make bench` (124 rocks) 8.7 % / 23.5 %, and 4.9 % /
-   16.1 % on exact disparity).
+   15.4-17.1 %, and on the sixteen held-out scenes of `make bench` 8.6 % / 23.3 % (125 rocks), and 5.1 % /
+   16.8 % on exact disparity (128 rocks)).
 3. **Height** = 99th percentile of the height above the local ground (robust to a stray point).
 4. **Centroid** = volume centroid of the exposed solid, taken as a height field: the points are binned on a
    ground grid (cell ~ 1/50 of the rock, >= 3 mm), each cell holds the highest point over it, holes inside the
@@ -168,6 +168,13 @@ def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h:
     runs = _running_median3(np.asarray(runs))
     feet = np.asarray(feet)
     return (feet[:, 0] + runs)[:, None] * view + feet[:, 1][:, None] * across
+
+
+def pixel_size_at(depths: np.ndarray, fx: float) -> float:
+    """A pixel's footprint (metres) at a rock's range: z / f, z the median of the finite `depths` (0: none)."""
+    depths = np.asarray(depths, dtype=np.float64)
+    depths = depths[np.isfinite(depths)]
+    return float(np.median(depths)) / fx if len(depths) else 0.0
 
 
 def seen_through_test(points_camera: np.ndarray, T_arm_from_camera: np.ndarray, intrinsics,

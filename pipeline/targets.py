@@ -24,7 +24,7 @@ from pipeline.geometry import distance_cm, in_rigid_workspace, orientation_deg
 from pipeline.reconstruction import Reconstruction, transform_points
 from pipeline.science import assign_science
 from pipeline.segment import Segmentation
-from pipeline.sizing import CloudSize, cloud_size, seen_through_test
+from pipeline.sizing import CloudSize, cloud_size, pixel_size_at, seen_through_test
 
 
 @dataclass
@@ -124,9 +124,7 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
                 failed = [name for name, d in zip(("P1", "P2", "P3", "P4", "C0"), five.disparities)
                           if not np.isfinite(d)]
                 target_notes.append(f"five-point: no reliable match for {', '.join(failed)}")
-        depth = rec.points_camera[..., 2][rock.mask]
-        depth = depth[np.isfinite(depth)]
-        pixel_size = float(np.median(depth)) / rec.intrinsics.fx if len(depth) else 0.0
+        pixel_size = pixel_size_at(rec.points_camera[..., 2][rock.mask], rec.intrinsics.fx)
         cloud = cloud_size(rock.points_arm, segmentation.ground, camera_arm_m=camera_arm, pixel_size_m=pixel_size,
                            seen_through=seen_through, measured=rock.measured)
         if has_arm:

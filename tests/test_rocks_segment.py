@@ -73,6 +73,23 @@ def test_tiny_rocks_are_dropped_with_a_note():
     assert any("tiny" in note for note in seg.notes)
 
 
+def test_the_size_floor_is_judged_on_the_footprint_the_target_reports():
+    """A rock long along the view shows less than 5 cm of itself (its back is hidden) but is 6.7 cm long: the floor
+    is judged on the footprint with the hidden back completed, as `pipeline.targets` reports it."""
+    from pipeline.targets import measure_targets
+
+    scene = three_rocks()
+    scene.rocks.append(Ellipsoid((-0.1, 0.62), (0.018, 0.035, 0.04)))  # 3.6 cm across, 7 cm along the view
+    rec, truth, labels = build(scene)
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    long_one = [r for r in seg.rocks if best_label(r.mask, labels) == 4]
+    assert len(long_one) == 1 and len(seg.rocks) == 4
+    visible_extent = np.ptp(seg.ground.in_plane(long_one[0].points_arm), axis=0).max()
+    assert visible_extent < 0.05 < truth[3]["length_m"]  # what is seen of it alone is under the floor
+    reported = {t.id: t for t in measure_targets(rec, seg)}[long_one[0].id]
+    assert 5.0 <= reported.length_cm <= 100 * truth[3]["length_m"]
+
+
 def test_a_raised_region_without_measured_disparities_is_dropped_with_a_note():
     """A region whose disparities were all filled (an occlusion beside a rock takes the rock's depth) has no
     stereo evidence of standing above the ground; rocks that were measured stay."""
