@@ -27,13 +27,15 @@ The recipe (every choice is a keyword of `segment_rocks`):
    above that level, the parts are seeds and the rest of the component goes to its nearest seed (a watershed
    on height, approximated), recursively.
    Not solved: a small rock leaning on a bigger one. In rover-stereo-b rock 3 leans on rock 2, and the saddle
-   between them is only 0.6-0.9 cm under rock 3's top, on exact disparity too, so they stay one target. Two
+   between them is only 0.6-0.9 cm under rock 3's top, on exact disparity too, so they stay one target. Three
    more cues were measured on every part that stands 0.5-2 cm above its saddle (levels of 2.5 mm, dense SGBM,
    the shipped and sixteen held-out scenes: 4 candidate parts between two rocks, 41 within one rock). The
    first was the concavity between planes fitted on either side of the parting line. The depth noise is as
    large as a 7 px patch, so single rocks came out as concave as the pair. The second was the depth of the
    saddle under the straight line between the two tops: 1.3 and 3.2 cm for the two pairs, up to 3.6 cm within
-   single rocks. Neither cue separates them.
+   single rocks. The third was the image gradient along a marker watershed (cv2.watershed) between the two
+   tops, over the region's median gradient: 1.1-1.5 for the pairs, up to 2.3 within single rocks (the line
+   follows the texture). None of the three separates them.
 6. **Rock base.** Cores grow (geodesically, never across a depth jump) into neighbouring pixels higher than
    max(`low_threshold_m`, 1.5 sigma_z): the low rim of a rock below the core threshold belongs to the rock,
    which matters for its footprint. Holes in a rock mask (pixels without an estimate) are filled.
