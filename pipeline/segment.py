@@ -53,7 +53,7 @@ The recipe (every choice is a keyword of `segment_rocks`):
    reported length of a kept rock could be under the floor. Judged on the footprint, on the sixteen held-out
    scenes of `make bench` (131 rocks >= 400 px) recall went from 94.7 % to 95.4 % (dense SGBM) and from 94.7 %
    to 97.7 % (exact disparity), nothing changed on the shipped scenes or three other noise draws, and one
-   more target is a second piece of a rock under the 400 px cut (bench-b-414 rock 4, 391 px, split in two);
+   more target is a second piece of a rock under the 400 px cut (bench-held-out-414 rock 4, 391 px, split in two);
    Middlebury Adirondack gets two more objects of 5.1-5.2 cm (130-136 px, 3.4-3.7 cm high); ArtL loses one
    whose points spanned 5 cm but whose footprint rectangle does not.
    The floor holds for a rock cut by the image border or the edge of the right camera's view as well, though
