@@ -68,7 +68,11 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    disparity (the profile flattens before its outline). Nor did filled points in the outline (all of them, or
    those in the top 2-4 rows: 8.9 % / 24.4 % against 8.2 % / 21.9 % over 154 rocks), or Open3D's statistical
    outlier removal before sizing (20 neighbours, 2 sigma), which strips the sparse grazing rows first (exact
-   disparity 16.4 % / 27.6 %).
+   disparity 16.4 % / 27.6 %). Nor did smoothing each rock's disparity inside its mask before its points are
+   taken (over its measured pixels; shipped, first and second eight held-out scenes, against 6.2 % / 15.8 %,
+   7.4 % / 20.0 % and 9.2 % / 24.8 %): Gaussian of 1 px 7.0 % / 16.1 %, 8.1 % / 19.9 % (one rock fewer
+   found), 7.2 % / 18.4 %; of 2 px 13.1 % / 25.6 %, 10.8 % / 29.0 %, 10.0 % / 28.9 %; 3 x 3 median 6.4 % /
+   18.6 %, 8.9 % / 23.6 %, 7.9 % / 20.2 %. Only the second held-out set gets better.
    With the half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching
    lost the rows under each rock's top silhouette, where the grazing point lies. These figures are one draw
    of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.3-6.7 % /

@@ -52,7 +52,9 @@ down (its paths then come from below) and averaging the two views' consistent di
 and removes the bias too (-0.02 px in the top row), and Middlebury's median |error| drops (0.20 / 0.25 / 0.18 / 0.19
 to 0.16 / 0.19 / 0.17 / 0.19 px), but fewer pixels are measured (Adirondack 87 % to 80 %) and the footprints stay
 where they are (8.2 / 22.0 %). Halving P2 (16 x the block area instead of 32) gave 6.8 / 19.9 % over those rocks but
-lost a rock and 1.6 points of median on the first eight held-out scenes.
+lost a rock and 1.6 points of median on the first eight held-out scenes. Nor did taking the WLS filter's output on
+the measured pixels too (where it is within 1 px, or 0.3 px, of the match): on the shipped scenes 9.0 / 20.4 % and
+7.3 / 15.7 % against 6.2 / 15.8 %; the smoothing carries a rock's depth outwards.
 
 All steps are whole-array OpenCV / NumPy operations: no Python loop over pixels.
 """
