@@ -7,13 +7,15 @@ The recipe (every choice is a keyword of `segment_rocks`):
 2. **Sky and distant terrain.** Pixels without a 3-D estimate (NaN: sky, occlusions) are never rocks, nor are
    pixels whose disparity puts their match outside the right image (u - d < 0: nothing was measured there;
    `ignore_outside_right=False` keeps them, for an exact disparity such as a rendered scene's truth). Points
-   farther than `max_range_m` from the arm origin (default: 2 x the arm's reach, horizontally) are dropped,
+   farther than `max_range_m` from the arm origin, horizontally (without an [arm]: from the camera; default
+   2 x the arm's reach, and no limit without an [arm]) are dropped,
    and so are points whose expected depth noise is too coarse to tell a rock from the ground
    (3 sigma_z > `max_height_threshold_m`, with sigma_z = z^2 sigma_d / (f B), sigma_d = `disparity_noise_px`).
 3. **Ground.** A RANSAC plane (Open3D `segment_plane`, fixed seed, one thread: with several the plane
    depended on thread timing) on the remaining points, oriented up. With
    an arm frame, a dominant plane tilted more than 30 deg from +Z is not the ground (a rock or a wall filling
-   the view): nothing is segmented and a note says so. Then a local refinement for undulating terrain: a
+   the view): nothing is segmented and a note says so. Without one, the dominant plane is the ground at any
+   tilt (the camera's pitch is unknown). Then a local refinement for undulating terrain: a
    polynomial height surface of degree `ground_degree` over the plane plus a grid of local median heights
    (`ground_cell_m` = 15 cm cells, bilinear; cells without ground take their nearest neighbour's), fitted by
    iterative trimming, loose (5 cm) to tight: in the end only points at most half the height threshold above
@@ -348,6 +350,8 @@ def _refine_with_image(mask: np.ndarray, image: np.ndarray, allowed: np.ndarray,
     crop = np.ascontiguousarray(image[y0:y1, x0:x1])
     if crop.ndim == 2:
         crop = np.repeat(crop[..., None], 3, axis=2)
+    if not ((state == cv2.GC_BGD) | (state == cv2.GC_PR_BGD)).any():
+        return mask  # the rock fills its whole crop: no background to learn a colour model from
     cv2.setRNGSeed(0)  # GrabCut seeds its colour models with k-means on OpenCV's global RNG: fix it
     cv2.grabCut(crop, state, None, np.zeros((1, 65)), np.zeros((1, 65)), iterations, cv2.GC_INIT_WITH_MASK)
     refined = np.zeros_like(mask)
@@ -547,12 +551,12 @@ def segment_rocks(
     else:
         sigma_z = np.zeros_like(depth)
     coarse = valid & (3 * sigma_z > max_height_threshold_m)
-    if max_range_m is not None:
-        far = valid & (np.linalg.norm(rec.points_camera, axis=2) > max_range_m)
-    elif not camera_frame and rec.dataset.arm is not None:
-        far = valid & (np.hypot(points[..., 0], points[..., 1]) > 2 * rec.dataset.arm.reach_m)
-    else:
-        far = np.zeros_like(valid)
+    # the arm's range is horizontal (as the reach is); without an arm the range is the distance from the camera
+    range_m = np.linalg.norm(points, axis=2) if camera_frame else np.hypot(points[..., 0], points[..., 1])
+    if max_range_m is None and not camera_frame and rec.dataset.arm is not None:
+        max_range_m = 2 * rec.dataset.arm.reach_m
+    with np.errstate(invalid="ignore"):
+        far = valid & (range_m > max_range_m) if max_range_m is not None else np.zeros_like(valid)
     used = valid & ~coarse & ~far
     if coarse.any() or far.any():
         notes.append(f"{int((coarse | far).sum())} pixels of distant terrain ignored (beyond the range limit or "
@@ -562,8 +566,10 @@ def segment_rocks(
         return Segmentation(ground=GroundModel.plane(up, 0.0), rocks=[], notes=notes,
                             frame="camera" if camera_frame else "arm")
 
+    # Without an arm frame 'up' is only the camera's -y: a camera pitched down by more than 30 deg sees the ground
+    # tilted that much, so there the dominant plane is the ground whatever its tilt.
     ground = _fit_ground(points[used], up, ransac_threshold_m, ground_degree, 0.5 * height_threshold_m,
-                         ground_cell_m, seed, notes)
+                         ground_cell_m, seed, notes, max_tilt_deg=90.0 if camera_frame else 30.0)
     if ground.tilted and not camera_frame:
         notes.append("no ground in view: no rocks segmented")
         return Segmentation(ground=ground, rocks=[], notes=notes, frame="arm")

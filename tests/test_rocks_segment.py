@@ -233,3 +233,35 @@ def test_ground_fit_restores_open3d_threads():
     rec, *_ = build(three_rocks())
     segment_rocks(rec, disparity_noise_px=0)
     assert o3d.utility.get_max_threads() == before
+
+
+def test_max_range_is_the_horizontal_distance_from_the_arm_origin():
+    """The rock is 1.25 m from the arm origin horizontally but 1.8 m from the camera on its mast."""
+    rec, truth, _ = build(Scene(rocks=[Ellipsoid((0.05, 1.25), (0.14, 0.09, 0.08))]))
+    centre = truth[0]["centroid_arm_m"]
+    assert np.linalg.norm(centre - rec.T_arm_from_camera[:3, 3]) > 1.7 > 1.6 > np.hypot(centre[0], centre[1])
+    assert len(segment_rocks(rec, disparity_noise_px=0, max_range_m=1.6).rocks) == 1
+    assert segment_rocks(rec, disparity_noise_px=0, max_range_m=1.0).rocks == []
+
+
+def test_without_an_arm_a_pitched_camera_still_gets_the_local_ground_model():
+    """In the camera frame 'up' is the camera's -y, and this camera looks down by more than 30 deg: the dominant
+    plane is still the ground, refined for the undulating terrain, and every rock is found."""
+    import dataclasses
+
+    rec, _, labels = build(three_rocks(undulation_m=0.03))
+    no_arm = dataclasses.replace(rec, T_arm_from_camera=None, dataset=dataclasses.replace(rec.dataset, arm=None))
+    seg = segment_rocks(no_arm, disparity_noise_px=0)
+    assert seg.frame == "camera"
+    assert np.degrees(np.arccos(seg.ground.normal @ [0, -1, 0])) > 30  # the pitch this test is about
+    assert not seg.ground.tilted and seg.ground.degree == 2 and seg.ground.grid is not None
+    assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 2, 3]
+    assert not any("not the ground" in note for note in seg.notes)
+
+
+def test_grabcut_leaves_a_mask_that_fills_its_whole_crop_alone():
+    from pipeline.segment import _refine_with_image
+
+    image = np.random.default_rng(0).integers(0, 255, (30, 30, 3), dtype=np.uint8)
+    mask = np.ones((30, 30), dtype=bool)
+    assert np.array_equal(_refine_with_image(mask, image, np.ones_like(mask)), mask)
