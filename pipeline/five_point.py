@@ -101,7 +101,9 @@ def select_five_points(mask: np.ndarray) -> FivePoints:
     line_eg = _cross((E[0], E[1], 1.0), (G[0], G[1], 1.0))
     line_hf = _cross((H[0], H[1], 1.0), (F[0], F[1], 1.0))
     x = _cross(line_eg, line_hf)
-    c0 = (x[0] / x[2], x[1] / x[2])
+    # A mask one row high (or one column wide) has E = G (or H = F): no line through them, and the rectangle's
+    # centre, which the two mid-lines meet in otherwise, is taken directly.
+    c0 = (x[0] / x[2], x[1] / x[2]) if abs(x[2]) > 1e-12 else tuple((A + C) / 2)
     return FivePoints(pixels=np.array([p1, p2, p3, p4, c0]), rectangle=np.stack([A, B, C, D]),
                       midpoints=np.stack([E, F, G, H]))
 

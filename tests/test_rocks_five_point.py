@@ -35,6 +35,18 @@ def test_c0_is_the_rectangle_centre_not_the_mask_centroid():
     assert np.abs(np.argwhere(mask).mean(axis=0)[::-1] - fp.pixels[4]).max() > 3
 
 
+def test_a_mask_one_row_high_or_one_column_wide_has_c0_at_its_centre():
+    """E = G (one row) or H = F (one column): the mid-lines degenerate, C0 is the rectangle's centre."""
+    row = np.zeros((9, 12), dtype=bool)
+    row[4, 2:9] = True
+    column = row.T.copy()
+    assert np.allclose(select_five_points(row).pixels[4], [5.0, 4.0])
+    assert np.allclose(select_five_points(column).pixels[4], [4.0, 5.0])
+    single = np.zeros((5, 5), dtype=bool)
+    single[2, 3] = True
+    assert np.allclose(select_five_points(single).pixels, [[3.0, 2.0]] * 5)
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 10_000))
 def test_extreme_points_lie_on_the_mask_and_on_the_rectangle(seed):

@@ -92,3 +92,21 @@ def test_the_rigid_cylinder_stands_on_the_ground_found(measured):
     inside = {int(np.bincount(labels[t.mask]).argmax()): t.in_rigid_workspace for t in targets}
     # axis 105 cm ahead, radius 40 cm: rocks 1 (35 cm off the axis) and 2 (21 cm) in, rock 3 (45 cm) out
     assert inside == {1: True, 2: True, 3: False}
+
+
+def test_a_rock_mask_one_row_high_gives_a_target_not_an_exception():
+    """The five-point rectangle of a one-row mask has no height (E = G): the target is still measured."""
+    import dataclasses
+
+    rec, _, _ = build(three_rocks())
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    rock = seg.rocks[0]
+    row = (rock.bbox[0] + rock.bbox[1]) // 2
+    sliver = np.zeros_like(rock.mask)
+    sliver[row] = rock.mask[row]
+    cols = np.flatnonzero(sliver[row])
+    seg.rocks = [dataclasses.replace(rock, mask=sliver, points_arm=rec.points_arm()[row, cols].astype(float),
+                                     measured=None, pixel_count=int(sliver.sum()),
+                                     bbox=(row, row + 1, int(cols[0]), int(cols[-1]) + 1))]
+    (target,) = measure_targets(rec, seg)
+    assert np.isfinite(target.distance_cm) and np.isfinite(target.five_points.pixels).all()
