@@ -14,6 +14,7 @@ view, so its size is a lower bound; missing: False). Missing or NaN values are s
 come over all rows (`all`), over the rows not flagged cut (`uncut`: the sizes the tool states as measured), by
 size class and by range. Errors: area relative error (measured / truth - 1; medians of its absolute
 value and of its sign), distance absolute error (cm), orientation absolute error (deg, wrapped to +-180).
+`n` counts the rows of a group; `n_area`, `n_distance`, `n_orientation` the values each statistic is over.
 Size classes split at 225 and 450 cm^2 (half-way between the paper's small 10x15, medium 20x15 and big 30x20 cm
 rocks); range classes at 100 and 170 cm from the shoulder.
 """
@@ -55,10 +56,13 @@ def match_by_centroid(measured, truth, max_distance_m: float = 0.1) -> dict[int,
     truth = np.asarray(truth, dtype=np.float64).reshape(-1, 3)
     if len(measured) == 0 or len(truth) == 0:
         return {}
-    cost = np.linalg.norm(measured[:, None] - truth[None], axis=2)
-    cost = np.where(np.isfinite(cost), cost, 1e9)
+    distance = np.linalg.norm(measured[:, None] - truth[None], axis=2)
+    # Pairs beyond the radius all cost the same: one that will be dropped must not steer the assignment away
+    # from a closer pair (a plain assignment takes 9 cm + 49 cm over 1 cm + 59 cm, and then drops the 49 cm).
+    within = np.isfinite(distance) & (distance <= max_distance_m)
+    cost = np.where(within, distance, 1e3 * max(max_distance_m, 1e-9) + 1.0)
     rows, cols = linear_sum_assignment(cost)
-    return {int(r): int(c) for r, c in zip(rows, cols) if cost[r, c] <= max_distance_m}
+    return {int(r): int(c) for r, c in zip(rows, cols) if within[r, c]}
 
 
 def wrap_deg(angle):
@@ -87,6 +91,11 @@ def _stats(errors: dict[str, np.ndarray], select: np.ndarray) -> dict:
     p90 = lambda x: float(np.percentile(x, 90)) if len(x) else None  # noqa: E731
     return {
         "n": int(select.sum()),
+        # each statistic is over the rows where that method measured the quantity (a failed five-point match
+        # leaves its row without a size): these counts say over how many
+        "n_area": len(area),
+        "n_distance": len(distance),
+        "n_orientation": len(orientation),
         "area_abs_rel_error_median": median(np.abs(area)),
         "area_abs_rel_error_p90": p90(np.abs(area)),
         "area_rel_error_median_signed": median(area),

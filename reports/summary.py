@@ -205,7 +205,8 @@ def _study_text(study: dict) -> str:
         value = stats.get(key)
         return "    -" if value is None else f"{scale * value:5.1f}"
 
-    lines = ["median |size error| %, distance error cm, orientation error deg (n)",
+    lines = ["median |size error| %, distance error cm, orientation error deg (n, or sized/n where a method "
+             "gave no size for some rocks)",
              f"{'':<16}{'five-point':^24}{'point cloud':^24}"]
     methods = study["methods"]
     groups = [("all", methods["five_point"]["all"], methods["cloud"]["all"])]
@@ -215,8 +216,10 @@ def _study_text(study: dict) -> str:
     for name, five, cloud in groups:
         parts = []
         for stats in (five, cloud):
+            sized = stats.get("n_area", stats["n"])
+            count = f"{sized:>2}" if sized == stats["n"] else f"{sized}/{stats['n']}"
             parts.append(f"{cell(stats, 'area_abs_rel_error_median', 100)} {cell(stats, 'distance_error_cm_median')} "
-                         f"{cell(stats, 'orientation_error_deg_median')} ({stats['n']:>2})")
+                         f"{cell(stats, 'orientation_error_deg_median')} ({count})")
         lines.append(f"{name:<16}{parts[0]:<24}{parts[1]:<24}")
     sizes = ", ".join(f"{k} {v[0]:g}-{'' if v[1] is None else f'{v[1]:g}'}" for k, v in study["size_classes_cm2"].items())
     ranges = ", ".join(f"{k} {v[0]:g}-{'' if v[1] is None else f'{v[1]:g}'}" for k, v in study["range_classes_cm"].items())

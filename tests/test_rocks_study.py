@@ -49,7 +49,11 @@ def test_uncut_figures_leave_out_the_rocks_flagged_as_cut():
 def test_study_skips_missing_values_and_handles_no_rows():
     rows = [row(100, 80, float("nan"), 110), row(200, 80, 180, 220)]
     study = sizing_study(rows)
-    assert study["methods"]["five_point"]["all"]["area_abs_rel_error_median"] == pytest.approx(0.1)
+    five = study["methods"]["five_point"]["all"]
+    assert five["area_abs_rel_error_median"] == pytest.approx(0.1)
+    # the median is over the one row with a five-point size, and the counts say so
+    assert five["n"] == 2 and five["n_area"] == 1 and five["n_distance"] == 2
+    assert study["methods"]["cloud"]["all"]["n_area"] == 2
     empty = sizing_study([])
     assert empty["n_rocks"] == 0 and empty["methods"]["cloud"]["all"]["area_abs_rel_error_median"] is None
 
@@ -81,6 +85,13 @@ def test_match_by_centroid_is_one_to_one_within_a_radius():
     measured = np.array([[0.02, 1, 0], [0.48, 1.01, 0], [1, 1, 0]], dtype=float)
     assert match_by_centroid(measured, truth, max_distance_m=0.1) == {0: 0, 1: 1}
     assert match_by_centroid(np.zeros((0, 3)), truth) == {}
+
+
+def test_match_by_centroid_pairs_beyond_the_radius_do_not_steer_the_assignment():
+    truth = np.array([[0.0, 1.0, -0.6], [0.5, 1.0, -0.6]])
+    measured = np.array([[-0.09, 1.0, -0.6], [0.01, 1.0, -0.6]])  # 9 cm and 1 cm from truth 0
+    # the assignment that minimises the sum of raw distances pairs the 9 cm one (9 + 49 < 1 + 59 cm)
+    assert match_by_centroid(measured, truth, max_distance_m=0.1) == {1: 0}
 
 
 def test_recall_over_rocks_both_cameras_see_leaves_out_what_only_the_left_camera_sees():
