@@ -47,7 +47,7 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    a fixed fraction of the grazing ray's run to the ground 3.9-8.8 % median for fractions 0.1-0.3 (not
    kept: the fraction would be fitted to these scenes); a circle fitted to the slice's profile behind its top
    9.0 % / 21 %; a free ellipsoid fitted to the visible points 19-66 % median (unconstrained behind);
-   this circle 3.9 % / 9.3 % / -2.5 % (dense SGBM: 6.2 % / 15.8 % / +4.1 %, where the outline of the measured
+   this circle 3.9 % / 9.5 % / -2.5 % (dense SGBM: 6.2 % / 15.8 % / +4.0 %, where the outline of the measured
    points completed with the true back would give 5.4 % / 11.7 % / +5.4 %: what is left on dense SGBM is the
    noise of the points at the outline, which pushes every extreme outwards, more than the hidden back. That
    noise sits in the top rows under each rock's silhouette, where the matching window takes in the ground
@@ -75,8 +75,8 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    18.6 %, 8.9 % / 23.6 %, 7.9 % / 20.2 %. Only the second held-out set gets better.
    With the half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching
    lost the rows under each rock's top silhouette, where the grazing point lies. These figures are one draw
-   of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.3-6.7 % /
-   15.4-17.1 %, and on the sixteen held-out scenes of `make bench` 8.6 % / 23.3 % (125 rocks), and 5.1 % /
+   of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.4-6.7 % /
+   15.4-17.1 %, and on the sixteen held-out scenes of `make bench` 8.6 % / 23.3 % (125 rocks), and 5.0 % /
    16.8 % on exact disparity (128 rocks)).
 3. **Height** = 99th percentile of the height above the local ground (robust to a stray point).
 4. **Centroid** = volume centroid of the exposed solid, taken as a height field: the points are binned on a
@@ -114,7 +114,8 @@ def _slices_along_view(ab: np.ndarray, view: np.ndarray, slices: int):
     across = np.array([-view[1], view[0]])
     s, t = ab @ view, ab @ across
     width = max(float(np.ptp(t)) / slices, 1e-3)
-    return s, t, across, np.floor((t - t.min()) / width).astype(int)
+    # the point(s) at the far edge (t = t.max) belong to the last slice, not to a slice of their own
+    return s, t, across, np.minimum(np.floor((t - t.min()) / width).astype(int), slices - 1)
 
 
 def _running_median3(values: np.ndarray) -> np.ndarray:

@@ -86,7 +86,7 @@ def test_recall_on_the_dense_reconstruction_over_rocks_both_cameras_see(dense):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="not met on dense SGBM: measured footprint-area |error| median 6.2 %, "
-                                        "p90 15.8 %, signed +4.1 % (3.9 % / 9.3 % / -2.5 % on exact disparity: "
+                                        "p90 15.8 %, signed +4.0 % (3.9 % / 9.5 % / -2.5 % on exact disparity: "
                                         "the noise of the dense points in the top rows under each rock's "
                                         "silhouette pushes the outline's extremes outwards)")
 def test_footprint_area_error_on_the_dense_reconstruction(dense):

@@ -130,3 +130,13 @@ def test_free_space_test_sees_past_points_in_the_air_not_under_the_ground(scene)
 def test_too_few_points_is_a_clear_error():
     with pytest.raises(ValueError, match="at least 3"):
         cloud_size(np.array([[0, 1, 0], [np.nan, 0, 0]]), FLAT)
+
+
+def test_the_slices_along_the_view_are_exactly_the_number_asked_for():
+    """The point at the far edge across the view belongs to the last slice, not to a slice of its own."""
+    from pipeline.sizing import _slices_along_view
+
+    ab = np.c_[np.zeros(11), np.linspace(0.0, 0.1, 11)]
+    *_, index = _slices_along_view(ab, np.array([1.0, 0.0]), 5)
+    assert index.min() == 0 and index.max() == 4
+    assert np.bincount(index).tolist() == [2, 2, 2, 2, 3]
