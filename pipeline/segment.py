@@ -15,11 +15,16 @@ The recipe (every choice is a keyword of `segment_rocks`):
    depended on thread timing) on the remaining points, oriented up. With
    an arm frame, a dominant plane tilted more than 30 deg from +Z is not the ground (a rock or a wall filling
    the view): nothing is segmented and a note says so. Without one, the dominant plane is the ground at any
-   tilt (the camera's pitch is unknown). Then a local refinement for undulating terrain: a
-   polynomial height surface of degree `ground_degree` over the plane plus a grid of local median heights
-   (`ground_cell_m` = 15 cm cells, bilinear; cells without ground take their nearest neighbour's), fitted by
-   iterative trimming, loose (5 cm) to tight: in the end only points at most half the height threshold above
-   the current surface count (rocks stand above the ground, so the fit is asymmetric).
+   tilt (the camera's pitch is unknown). Before, a plane tilted over 30 deg from the camera's -y kept no local
+   refinement: a rover camera pitched down that far, without an [arm], lost two of three rocks on undulating
+   ground (test). On the indoor scenes, whose dominant plane is a wall or a table seen obliquely, the change took
+   Middlebury Adirondack from 25 to 42 targets, ArtL from 13 to 18, Motorcycle and Teddy unchanged (19, 9), the
+   OpenCV chessboard from 74 to 35 and templeRing from 1 to 2 (none of them has rocks or an arm).
+   Then a local refinement for undulating terrain: a polynomial height surface of degree `ground_degree` over
+   the plane plus a grid of local median heights (`ground_cell_m` = 15 cm cells, bilinear; cells without ground
+   take their nearest neighbour's), fitted by iterative trimming, loose (5 cm) to tight: in the end only points
+   at most half the height threshold above the current surface count (rocks stand above the ground, so the fit
+   is asymmetric).
    `GroundModel.height` is the height above that local surface.
 4. **Above-ground cores.** Pixels higher than max(`height_threshold_m` = 1.5 cm, 3 sigma_z(z)) are rock
    cores. Connectivity between 4-neighbours is cut where the depth jumps (more than max(`jump_m`,
