@@ -18,8 +18,9 @@ offsets), with sub-pixel refinement by a parabola through the peak and its two n
 its peak is below `min_score` (0.8), at the edge of the range, on a textureless patch, or when the right patch
 does not match back to the same left pixel within 1 px (left-right check: it rejects matches into a strip the
 right camera cannot see). C0 is matched first over the whole search range (`search_range`: the dense stereo's
-range for this pair, from the cameras alone); P1..P4 are then searched within +-35 % of C0's disparity
-(`rock_depth_fraction`; a rock is much shallower than its range), which is faster and less ambiguous.
+range for this pair, from the cameras alone); P1..P4 are then searched within +-35 % of C0's total disparity
+d + doffs, i.e. of its depth (`rock_depth_fraction`; a rock is much shallower than its range), which is faster
+and less ambiguous.
 Exactly five points are matched per rock (one `match_along_epipolar` call each).
 
 P1..P4 lie on the silhouette, so a window centred there straddles the background, whose disparity differs. Each
@@ -81,6 +82,14 @@ def _middle_of_run(indices: np.ndarray) -> float:
 def _cross(a, b) -> tuple[float, float, float]:
     """Cross product of two 3-vectors (homogeneous points -> the line through them, lines -> their meet)."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def rock_disparity_window(d0: float, doffs: float, fraction: float, margin_px: float = 2.0) -> tuple[float, float]:
+    """The disparities (lo, hi) of the points within +-`fraction` of the depth of a point at disparity d0:
+    depth goes as 1 / (d + doffs), so the fraction applies to the total disparity d0 + doffs (to d0 itself only
+    when doffs = 0), plus `margin_px` each side for the match's own uncertainty."""
+    total = d0 + doffs
+    return (1 - fraction) * total - doffs - margin_px, (1 + fraction) * total - doffs + margin_px
 
 
 def select_five_points(mask: np.ndarray) -> FivePoints:
@@ -244,8 +253,8 @@ def five_point_size(mask: np.ndarray, rec, *, window: int = 9, min_score: float 
         u_int, v_int = int(round(matched[i][0])), int(round(matched[i][1]))
         lo_i, hi_i = lo, hi
         if i != 4 and np.isfinite(disparities[4]):
-            d0 = disparities[4]
-            lo_i, hi_i = max(lo, (1 - rock_depth_fraction) * d0 - 2), min(hi, (1 + rock_depth_fraction) * d0 + 2)
+            near, far = rock_disparity_window(disparities[4], rec.doffs, rock_depth_fraction)
+            lo_i, hi_i = max(lo, near), min(hi, far)
         top = max(0, v_int - r)
         # The left patch and the right strip it can match along the epipolar line (the same rows); the left
         # patch reaches far enough right for the left-right check.

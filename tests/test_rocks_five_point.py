@@ -153,3 +153,14 @@ def test_empty_mask_and_missing_right_image_are_clear_errors(scene):
     mono = dataclasses.replace(rec, right=None)
     with pytest.raises(ValueError, match="stereo pair"):
         five_point_size(np.ones((3, 3), dtype=bool), mono)
+
+
+def test_the_search_for_the_extreme_points_spans_the_same_depth_fraction_whatever_doffs():
+    """Depth goes as 1 / (d + doffs): +-35 % of C0's depth is +-35 % of d + doffs (Middlebury's doffs is
+    hundreds of px), not of d."""
+    from pipeline.five_point import rock_disparity_window
+
+    for d0, doffs in ((100.0, 0.0), (100.0, 200.0), (40.0, 131.1)):
+        lo, hi = rock_disparity_window(d0, doffs, 0.35, margin_px=0.0)
+        assert (lo + doffs) / (d0 + doffs) == pytest.approx(0.65) and (hi + doffs) / (d0 + doffs) == pytest.approx(1.35)
+    assert rock_disparity_window(100.0, 0.0, 0.35) == pytest.approx((63.0, 137.0))
