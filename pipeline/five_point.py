@@ -255,6 +255,8 @@ def five_point_size(mask: np.ndarray, rec, *, window: int = 9, min_score: float 
         if i != 4 and np.isfinite(disparities[4]):
             near, far = rock_disparity_window(disparities[4], rec.doffs, rock_depth_fraction)
             lo_i, hi_i = max(lo, near), min(hi, far)
+        if not hi_i > lo_i:
+            continue  # no disparity left to search (NaN)
         top = max(0, v_int - r)
         # The left patch and the right strip it can match along the epipolar line (the same rows); the left
         # patch reaches far enough right for the left-right check.
@@ -264,6 +266,8 @@ def five_point_size(mask: np.ndarray, rec, *, window: int = 9, min_score: float 
         right_strip = _gray_patch(right_image, v_int, r, start, u_int + r + 1, blur_sigma)
         disparities[i] = match_along_epipolar(left_patch, right_strip, [[u_int - start, v_int - top]], lo_i, hi_i,
                                               window=window, min_score=min_score)[0]
+        if disparities[i] + rec.doffs <= 0:
+            disparities[i] = np.nan  # a point at or beyond infinity: a false match (it would not triangulate)
     K = rec.intrinsics
     u, v = points.pixels.T
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -110,3 +110,15 @@ def test_a_rock_mask_one_row_high_gives_a_target_not_an_exception():
                                      bbox=(row, row + 1, int(cols[0]), int(cols[-1]) + 1))]
     (target,) = measure_targets(rec, seg)
     assert np.isfinite(target.distance_cm) and np.isfinite(target.five_points.pixels).all()
+
+
+def test_a_five_point_match_at_or_beyond_infinity_is_a_failed_match_not_an_exception():
+    """With doffs = -80 px every match has a total disparity d + doffs <= 0 (a point at or beyond infinity):
+    that is no match, so the five-point size is NaN with a note."""
+    import dataclasses
+
+    rec, _, _ = build(three_rocks())
+    rec = dataclasses.replace(rec, doffs=-80.0)
+    targets = measure_targets(rec, segment_rocks(rec, disparity_noise_px=0))
+    assert targets and all(np.isnan(t.size_five_point_cm2) for t in targets)
+    assert all(any("five-point: no reliable match" in note for note in t.notes) for t in targets)
