@@ -21,10 +21,10 @@ The recipe (every choice is a keyword of `segment_rocks`):
    Middlebury Adirondack from 25 to 42 targets, ArtL from 13 to 18, Motorcycle and Teddy unchanged (19, 9), the
    OpenCV chessboard from 74 to 35 and templeRing from 1 to 2 (none of them has rocks or an arm).
    Then a local refinement for undulating terrain: a polynomial height surface of degree `ground_degree` over
-   the plane plus a grid of local median heights (`ground_cell_m` = 15 cm cells, bilinear; cells without ground
-   take their nearest neighbour's), fitted by iterative trimming, loose (5 cm) to tight: in the end only points
-   at most half the height threshold above the current surface count (rocks stand above the ground, so the fit
-   is asymmetric).
+   the plane plus a grid of local median heights (`ground_cell_m` = 15 cm cells, coarser where the points
+   would need more than `MAX_GROUND_CELLS`; bilinear; cells without ground take their nearest neighbour's),
+   fitted by iterative trimming, loose (5 cm) to tight: in the end only points at most half the height
+   threshold above the current surface count (rocks stand above the ground, so the fit is asymmetric).
    `GroundModel.height` is the height above that local surface.
 4. **Above-ground cores.** Pixels higher than max(`height_threshold_m` = 1.5 cm, 3 sigma_z(z)) are rock
    cores. Connectivity between 4-neighbours is cut where the depth jumps (more than max(`jump_m`,
@@ -49,7 +49,9 @@ The recipe (every choice is a keyword of `segment_rocks`):
    Finally each mask is snapped to the image's colour edges with GrabCut (`refine_with_image`): dense
    disparity bleeds a rock's depth onto the ground around it (foreground fattening), the image edge does not.
    GrabCut may take pixels away and may add pixels without a 3-D estimate, but never pixels measured as ground
-   (at most the low threshold high): a rock-coloured patch of ground beside a rock is not part of it.
+   (at most the low threshold high): a rock-coloured patch of ground beside a rock is not part of it. A pixel
+   without an estimate that two neighbouring rocks could both take (by hole filling or GrabCut) stays with the
+   first of them: no pixel belongs to two rocks.
    A rock's points are the largest 3-D DBSCAN cluster of its mask's points (`main_cluster_only`): mask-edge
    pixels that took the background's depth lie apart from the rock and would stretch its footprint.
 7. **Shadows.** A shadow is dark ground: in 3-D it lies on the ground, so the height test removes it (test).
@@ -236,6 +238,11 @@ class Segmentation:
     """(H, W) float32 height above the local ground of every pixel used (NaN elsewhere), for figures."""
 
 
+MAX_GROUND_CELLS = 250_000
+"""The local ground grid's cells are coarsened beyond this many (500 x 500): a 15 cm grid over what a camera
+sees to the horizon would not fit in memory."""
+
+
 def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, degree: int, trim_m: float,
                 grid_cell_m: float, seed: int, notes: list[str], max_tilt_deg: float = 30.0,
                 ground_quantile: float = 0.5) -> GroundModel:
@@ -275,6 +282,12 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
     model.centre_ab = ab.mean(axis=0)
     model.scale_ab = float(max(np.ptp(ab, axis=0).max() / 2, 1e-6))
     model.bounds_ab = np.stack([ab.min(axis=0), ab.max(axis=0)])
+    extent = np.maximum(np.ptp(ab, axis=0), 1e-6)
+    if grid_cell_m > 0 and np.prod(extent / grid_cell_m) > MAX_GROUND_CELLS:
+        # points reaching far towards the horizon (no range limit without an arm, exact disparity): a grid of
+        # 15 cm cells over kilometres would not fit in memory, and with more cells than the sample has points
+        # (60 000 at most) few of them could hold the 20 points a cell needs anyway
+        grid_cell_m = float(np.sqrt(np.prod(extent) / MAX_GROUND_CELLS))
     model.grid_cell_m = grid_cell_m
     model.grid_origin = ab.min(axis=0)
     cells = np.floor((ab - model.grid_origin) / grid_cell_m).astype(int)
@@ -628,6 +641,9 @@ def segment_rocks(
     footprint = None  # built on first use (the free-space test reads the whole depth map once)
     dropped_small = dropped_unmeasured = 0
     first_pixel = []
+    # Pixels without an estimate belong to no region, so the hole filling and GrabCut of two neighbouring rocks
+    # could both take one: the first rock (in label order) keeps it.
+    claimed = np.zeros((h, w), dtype=bool)
     # Each rock is worked on in a window around it (its box plus GrabCut's band), never on the whole image.
     margin = _REFINE_RING + 2
     for k, box in enumerate(find_objects(labels), start=1):
@@ -641,6 +657,7 @@ def segment_rocks(
         own = local_labels == k
         mask = np.zeros(own.shape, dtype=bool)
         mask[inner] = binary_fill_holes(own[inner]) & ((local_labels[inner] == 0) | own[inner])
+        mask &= ~claimed[window]
         if refine_with_image:
             # GrabCut may move the edge onto pixels with no 3-D estimate, never onto pixels measured as ground
             # (no higher than the low threshold, like the rock base of step 6): a colour edge inside the ground
@@ -649,8 +666,8 @@ def segment_rocks(
             # rocks and widened their footprint by up to 2.7 cm; letting it add measured ground within 1 or 2
             # px of the mask (a rock's lowest rim) cost the dense footprint-area error 2.3-2.6 points (median).
             on_ground = used[window] & ~weak[window]
-            mask = _refine_with_image(mask, rec.left[window], ((local_labels == 0) | own) & ~on_ground,
-                                      ring=_REFINE_RING)
+            mask = _refine_with_image(mask, rec.left[window],
+                                      ((local_labels == 0) | own) & ~on_ground & ~claimed[window], ring=_REFINE_RING)
         pixel_count = int(mask.sum())
         if pixel_count < min_pixels:  # too small whatever its 3-D cluster: skip the clustering
             dropped_small += 1
@@ -696,6 +713,7 @@ def segment_rocks(
             measured=rock_measured,
         ))
         first_pixel.append((wy0 + int(rows[0])) * w + wx0 + int(np.argmax(mask[rows[0]])))
+        claimed[window] |= mask
     if dropped_small:
         notes.append(f"{dropped_small} tiny above-ground clusters dropped (< {min_pixels} px or < "
                      f"{100 * min_size_m:.0f} cm across)")

@@ -265,3 +265,43 @@ def test_grabcut_leaves_a_mask_that_fills_its_whole_crop_alone():
     image = np.random.default_rng(0).integers(0, 255, (30, 30, 3), dtype=np.uint8)
     mask = np.ones((30, 30), dtype=bool)
     assert np.array_equal(_refine_with_image(mask, image, np.ones_like(mask)), mask)
+
+
+def test_the_ground_grid_stays_bounded_when_the_points_reach_the_horizon():
+    """Without an arm there is no range limit, and exact disparity keeps points kilometres away: the 15 cm
+    grid is coarsened to MAX_GROUND_CELLS instead of growing to billions of cells."""
+    import dataclasses
+
+    from pipeline.segment import MAX_GROUND_CELLS
+
+    rec, _, _ = build(three_rocks(pitch_deg=20, width=160, height=120, focal_px=150.0))
+    rec = dataclasses.replace(rec, T_arm_from_camera=None, dataset=dataclasses.replace(rec.dataset, arm=None))
+    assert np.nanmax(rec.points_camera[..., 2]) > 1000  # the far points this test is about
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert seg.ground.grid is not None and seg.ground.grid.size <= (np.sqrt(MAX_GROUND_CELLS) + 2) ** 2
+
+
+def test_no_pixel_belongs_to_two_rocks():
+    """A pile of five rocks found by fuzzing (the numbers as drawn): GrabCut of two neighbouring rocks both took
+    the same pixels without an estimate (3 px shared); the first rock keeps them now."""
+    scene = Scene(rocks=[
+        Ellipsoid((-0.0742703529082589, 1.136040738764659), (0.12160119788524223, 0.09594965941798118,
+                  0.1025589143813847), yaw_deg=-147.68276308239285, sink=0.4955166036987442,
+                  albedo=0.5948496255120794),
+        Ellipsoid((-0.20993882055350113, 0.993954276408919), (0.09763708410315111, 0.0700195675579385,
+                  0.09695138846530686), yaw_deg=-111.75235434228385, sink=0.5170769957799924,
+                  albedo=0.7509793497655473),
+        Ellipsoid((-0.18888820701017428, 1.0255059143567142), (0.07054937394734048, 0.040984859213094554,
+                  0.04372451492844549), yaw_deg=-148.98441707772486, sink=0.4385459018179425,
+                  albedo=0.9990994451031824),
+        Ellipsoid((0.12259578302014898, 1.0941093057198639), (0.13417876680399843, 0.11648191979850922,
+                  0.05558093743774734), yaw_deg=-95.9957441023295, sink=0.5522177077101157,
+                  albedo=0.666961692408981),
+        Ellipsoid((-0.10674971969055869, 1.1476788750689209), (0.11197760231358153, 0.09715705019009269,
+                  0.05790301019402764), yaw_deg=2.0362554774821717, sink=0.3101317650921296,
+                  albedo=0.8034369234626151)],
+        focal_px=297.3672253187955, pitch_deg=25.651834106219)
+    rec, _, _ = build(scene, disparity_noise_px=0.1, seed=55)
+    seg = segment_rocks(rec, disparity_noise_px=0.1)
+    assert len(seg.rocks) >= 2
+    assert np.sum([r.mask for r in seg.rocks], axis=0).max() == 1
