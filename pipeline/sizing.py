@@ -121,8 +121,12 @@ def _slices_along_view(ab: np.ndarray, view: np.ndarray, slices: int):
 def _running_median3(values: np.ndarray) -> np.ndarray:
     """The median of each slice's value and its two neighbours' (the ends repeated; NaN ignored): what
     wanders from one slice to the next is noise."""
+    import warnings
+
     padded = np.r_[values[:1], values, values[-1:]]
-    return np.nanmedian(np.stack([padded[:-2], padded[1:-1], padded[2:]]), axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a run of three empty slices stays NaN, as it should
+        return np.nanmedian(np.stack([padded[:-2], padded[1:-1], padded[2:]]), axis=0)
 
 
 def _mirror_about_ridge(ab: np.ndarray, view: np.ndarray, h: np.ndarray, slices: int = 24):
