@@ -569,12 +569,14 @@ def segment_rocks(
     else:
         sigma_z = np.zeros_like(depth)
     coarse = valid & (3 * sigma_z > max_height_threshold_m)
-    # the arm's range is horizontal (as the reach is); without an arm the range is the distance from the camera
-    range_m = np.linalg.norm(points, axis=2) if camera_frame else np.hypot(points[..., 0], points[..., 1])
     if max_range_m is None and not camera_frame and rec.dataset.arm is not None:
         max_range_m = 2 * rec.dataset.arm.reach_m
-    with np.errstate(invalid="ignore"):
-        far = valid & (range_m > max_range_m) if max_range_m is not None else np.zeros_like(valid)
+    far = np.zeros_like(valid)
+    if max_range_m is not None:
+        # the arm's range is horizontal (as its reach is); without an arm, the distance from the camera
+        range_m = np.linalg.norm(points, axis=2) if camera_frame else np.hypot(points[..., 0], points[..., 1])
+        with np.errstate(invalid="ignore"):
+            far = valid & (range_m > max_range_m)
     used = valid & ~coarse & ~far
     if coarse.any() or far.any():
         notes.append(f"{int((coarse | far).sum())} pixels of distant terrain ignored (beyond the range limit or "

@@ -216,7 +216,7 @@ def _study_text(study: dict) -> str:
     for name, five, cloud in groups:
         parts = []
         for stats in (five, cloud):
-            sized = stats.get("n_area", stats["n"])
+            sized = stats["n_area"]
             count = f"{sized:>2}" if sized == stats["n"] else f"{sized}/{stats['n']}"
             parts.append(f"{cell(stats, 'area_abs_rel_error_median', 100)} {cell(stats, 'distance_error_cm_median')} "
                          f"{cell(stats, 'orientation_error_deg_median')} ({count})")
