@@ -54,7 +54,22 @@ The recipe (every choice is a keyword of `segment_rocks`):
    first of them: no pixel belongs to two rocks.
    A rock's points are the largest 3-D DBSCAN cluster of its mask's points (`main_cluster_only`): mask-edge
    pixels that took the background's depth lie apart from the rock and would stretch its footprint.
-7. **Shadows.** A shadow is dark ground: in 3-D it lies on the ground, so the height test removes it (test).
+7. **Shadows.** A shadow is dark ground: in 3-D it lies on the ground, so the height test removes it (test, on
+   exact disparity). Not solved: a shadow that touches a rock, on dense SGBM. The shadow is dark and has little
+   texture, so SGBM's smoothness term carries the rock's disparity into it. That is worst in the strip left of
+   the rock that the right camera cannot see. The shadow then stands as high as the rock, and GrabCut cannot
+   remove it either, because it is as dark as the rock. On the shipped scenes, bench-stereo-b rocks 6, 7, 2
+   and 3 took in 491, 409, 173 and 103 ground pixels (254, 310, 167 and 99 of them in that strip, 163, 41, 32
+   and 60 of those passing the left-right check); no other rock took in more than 72. On the sixteen held-out
+   scenes of `make bench`, 22 of the 130 rocks found took in more than 100. With those points dropped by the true masks,
+   the dense footprint-area |error| (median / p90) would go from 6.2 / 15.8 % to 6.0 / 16.2 % on the shipped
+   scenes, and from 7.4 / 20.0 % and 9.2 / 24.8 % to 7.2 / 16.4 % and 8.6 / 21.5 % on the two sets of eight
+   held-out scenes. Tried, not kept: a photometric test of each pixel within 6 px of a mask's edge, with the
+   colour difference of a 3 x 3 window between the left image and the right image shifted by a disparity.
+   Shifted by the ground model's disparity against the pixel's own, the ground pixels taken in scored 0.4-1.6
+   (median per rock), and the rock's own edge pixels 1.1-2.4 (10th percentile 0.3-1.5). Shifted by its own,
+   over the rock interior's median, the ground pixels scored 1.05-17, and the edge pixels 1.1-1.8 (90th
+   percentile 2.3-22). Neither separates them.
 8. **Tiny clusters.** Dropped when smaller than `min_pixels` pixels or `min_size_m` (5 cm) across, measured as
    the length of the footprint rectangle that the rock's target will report (`pipeline.sizing.cloud_size`, its
    hidden back completed). A note counts what was dropped. The visible points alone fall short along the view
