@@ -73,6 +73,12 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    7.4 % / 20.0 % and 9.2 % / 24.8 %): Gaussian of 1 px 7.0 % / 16.1 %, 8.1 % / 19.9 % (one rock fewer
    found), 7.2 % / 18.4 %; of 2 px 13.1 % / 25.6 %, 10.8 % / 29.0 %, 10.0 % / 28.9 %; 3 x 3 median 6.4 % /
    18.6 %, 8.9 % / 23.6 %, 7.9 % / 20.2 %. Only the second held-out set gets better.
+   Nor did a running median over three slices of the far end (grazing point plus run) instead of the run alone
+   (dense, shipped / three other noise draws / the two sets of eight held-out scenes: 5.4 / 6.4 / 7.1 / 5.4 /
+   8.1 / 8.9 % median against 6.2 / 6.4 / 6.7 / 6.5 / 7.4 / 9.2 %, all 245 rocks 7.3 % / 19.5 % against 7.5 % /
+   21.1 %), because exact disparity got worse (shipped 3.9 % / 9.5 % to 5.4 % / 9.9 %, all 256 rocks 4.4 % to
+   5.4 % median): the median cuts the far end where a rock's back is narrow. The same median of each slice's
+   front moved nothing (7.4 % / 20.8 % over the 245 rocks): the front is not where the noise is.
    With the half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching
    lost the rows under each rock's top silhouette, where the grazing point lies. These figures are one draw
    of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.4-6.7 % /

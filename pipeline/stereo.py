@@ -55,6 +55,10 @@ where they are (8.2 / 22.0 %). Halving P2 (16 x the block area instead of 32) ga
 lost a rock and 1.6 points of median on the first eight held-out scenes. Nor did taking the WLS filter's output on
 the measured pixels too (where it is within 1 px, or 0.3 px, of the match): on the shipped scenes 9.0 / 20.4 % and
 7.3 / 15.7 % against 6.2 / 15.8 %; the smoothing carries a rock's depth outwards.
+Nor did filling an occlusion (a hole left of a rise in disparity, no wider than the rise) with the disparity of its
+left neighbour, the background, instead of the WLS filter's: on the shipped scenes 6.3 / 15.8 % against 6.2 / 15.8 %.
+Filled points do not make a rock's outline (`pipeline.sizing`): the ground taken into a mask that moves its outline
+is ground that passed the left-right check (`pipeline.segment`, step 7).
 
 All steps are whole-array OpenCV / NumPy operations: no Python loop over pixels.
 """
