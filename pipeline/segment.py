@@ -33,6 +33,11 @@ The recipe (every choice is a keyword of `segment_rocks`):
    apart into two or more parts, each of at least `min_pixels` pixels and standing at least `prominence_m`
    above that level, the parts are seeds and the rest of the component goes to its nearest seed (a watershed
    on height, approximated), recursively.
+   Rocks whose cores are apart from the start are not merged, even where the lower of two touching rocks stands
+   less than `prominence_m` above the pass between them. Merging them (the rule above, applied to every pair of
+   touching rocks after step 6) would rejoin the two pieces of a low rock (rock 4 of bench-held-out-414 in
+   `make bench`). But it also merged bench-stereo-a rock 3 (2.3 cm high) into rock 1, which it touches: recall
+   on the shipped scenes went from 30 to 29 of 33 (dense SGBM), in every noise draw.
    Not solved: a small rock leaning on a bigger one. In rover-stereo-b rock 3 leans on rock 2, and the saddle
    between them is only 0.6-0.9 cm under rock 3's top, on exact disparity too, so they stay one target. Three
    more cues were measured on every part that stands 0.5-2 cm above its saddle (levels of 2.5 mm, dense SGBM,
