@@ -33,11 +33,23 @@ The recipe (every choice is a keyword of `segment_rocks`):
    apart into two or more parts, each of at least `min_pixels` pixels and standing at least `prominence_m`
    above that level, the parts are seeds and the rest of the component goes to its nearest seed (a watershed
    on height, approximated), recursively.
-   Rocks whose cores are apart from the start are not merged, even where the lower of two touching rocks stands
-   less than `prominence_m` above the pass between them. Merging them (the rule above, applied to every pair of
-   touching rocks after step 6) would rejoin the two pieces of a low rock (rock 4 of bench-held-out-414 in
-   `make bench`). But it also merged bench-stereo-a rock 3 (2.3 cm high) into rock 1, which it touches: recall
-   on the shipped scenes went from 30 to 29 of 33 (dense SGBM), in every noise draw.
+   Then, after the growth of step 6, two touching rocks (4-neighbours, no depth jump between them) are merged
+   where the lower one stands less than `noise_merge_sigmas` (3) x sigma_z above the highest pass between
+   them: the same noise scale as the core threshold. Such cores came apart only by the depth noise, as the
+   core of a low rock does when it is barely over the 1.5 cm threshold. On `make bench`, rock 4 of
+   bench-held-out-414 (1.6 cm high) was two targets on dense SGBM, pieces standing 0.13 cm above their pass
+   against 3 sigma_z = 0.9 cm, and is now one. Nothing else moved on the rendered scenes (shipped, three other
+   noise draws, sixteen held-out; dense and exact) but that some masks gained 1-54 px of fragments: one
+   held-out rock's footprint-area error went from +3.1 % to +0.7 %. Over the sixteen held-out scenes (dense
+   SGBM) precision went from 99.2 % to 100 % and the footprint-area |error| from 8.6 % / 23.3 % (median / p90)
+   to 8.4 % / 23.3 %; the shipped scenes' figures did not move.
+   A low rock 1.7-2.0 cm high in synthetic noise is one target in 11 of 12 draws, against 4 without the merge
+   (test). Exact disparity has sigma_z = 0, so it never merges. Scenes without an [arm] have their depth noise
+   at ranges of metres, and lose many fragments there (targets before → after): Karlsruhe 46 → 19, Middlebury
+   Adirondack 42 → 21, ArtL 18 → 17, Motorcycle 19 → 15, the OpenCV chessboard 35 → 26; Teddy 9, templeRing 2
+   and Navcam 0 are unchanged. A merge by the 2 cm prominence instead, the rule of the sweep, also rejoined
+   that rock. But it merged bench-stereo-a rock 3 (2.3 cm high) into rock 1, which it touches: recall on the
+   shipped scenes went from 30 to 29 of 33 (dense SGBM), in every noise draw.
    Not solved: a small rock leaning on a bigger one. In rover-stereo-b rock 3 leans on rock 2, and the saddle
    between them is only 0.6-0.9 cm under rock 3's top, on exact disparity too, so they stay one target. Three
    more cues were measured on every part that stands 0.5-2 cm above its saddle (levels of 2.5 mm, dense SGBM,
@@ -82,7 +94,8 @@ The recipe (every choice is a keyword of `segment_rocks`):
    reported length of a kept rock could be under the floor. Judged on the footprint, on the sixteen held-out
    scenes of `make bench` (131 rocks >= 400 px) recall went from 94.7 % to 95.4 % (dense SGBM) and from 94.7 %
    to 97.7 % (exact disparity), nothing changed on the shipped scenes or three other noise draws, and one
-   more target is a second piece of a rock under the 400 px cut (bench-held-out-414 rock 4, 391 px, split in two);
+   more target was a second piece of a rock under the 400 px cut (bench-held-out-414 rock 4, 391 px, split in
+   two; one target again since the merge of step 5);
    Middlebury Adirondack gets two more objects of 5.1-5.2 cm (130-136 px, 3.4-3.7 cm high); ArtL loses one
    whose points spanned 5 cm but whose footprint rectangle does not.
    The floor holds for a rock cut by the image border or the edge of the right camera's view as well, though
@@ -466,6 +479,46 @@ def _grow_by_piece(labels: np.ndarray, allowed: np.ndarray, cut_right: np.ndarra
     return out
 
 
+def _merge_within_noise(labels: np.ndarray, heights: np.ndarray, sigma_z: np.ndarray, cut_right: np.ndarray,
+                        cut_down: np.ndarray, sigmas: float) -> np.ndarray:
+    """Merge touching rocks (4-neighbours, no depth jump between them) where the lower one stands less than
+    `sigmas` x sigma_z above the highest pass between them: cores that came apart by less than the depth noise."""
+    count = int(labels.max())
+    if count < 2:
+        return labels
+    h = np.nan_to_num(heights, nan=-1.0)
+    keys, passes, noise = [], [], []
+    for a, b, cut, near, far in ((labels[:, :-1], labels[:, 1:], cut_right, np.s_[:, :-1], np.s_[:, 1:]),
+                                 (labels[:-1, :], labels[1:, :], cut_down, np.s_[:-1, :], np.s_[1:, :])):
+        touching = (a > 0) & (b > 0) & (a != b) & ~cut
+        keys.append(np.minimum(a, b)[touching].astype(np.int64) * (count + 1) + np.maximum(a, b)[touching])
+        passes.append(np.minimum(h[near], h[far])[touching])
+        noise.append(np.maximum(sigma_z[near], sigma_z[far])[touching])
+    keys, passes, noise = np.concatenate(keys), np.concatenate(passes), np.concatenate(noise)
+    if not len(keys):
+        return labels
+    # the highest pass of each pair of rocks, and the depth noise there
+    order = np.lexsort((-passes, keys))
+    first = np.r_[True, keys[order][1:] != keys[order][:-1]]
+    pick = order[first]
+    tops = np.full(count + 1, -1.0)
+    np.maximum.at(tops, labels.ravel(), h.ravel())
+    parent = np.arange(count + 1)
+
+    def root(k: int) -> int:
+        while parent[k] != k:
+            k = parent[k]
+        return k
+
+    for i in pick[np.argsort(-passes[pick], kind="stable")]:  # highest pass first, as a watershed merges
+        a, b = root(int(keys[i] // (count + 1))), root(int(keys[i] % (count + 1)))
+        if a != b and min(tops[a], tops[b]) - passes[i] < sigmas * noise[i]:
+            parent[max(a, b)] = min(a, b)
+            tops[min(a, b)] = max(tops[a], tops[b])
+    roots = np.array([root(k) for k in range(count + 1)])
+    return roots[labels]
+
+
 def _components(mask: np.ndarray, cut_right: np.ndarray, cut_down: np.ndarray) -> tuple[int, np.ndarray]:
     """4-connected components of `mask` whose links do not cross cut edges; labels 1..n (0 = outside)."""
     from scipy.sparse import coo_matrix
@@ -552,6 +605,7 @@ def segment_rocks(
     jump_m: float = 0.03,
     jump_relative: float = 0.03,
     prominence_m: float = 0.02,
+    noise_merge_sigmas: float = 3.0,
     min_pixels: int = 40,
     min_size_m: float = 0.05,
     min_height_ratio: float = 0.12,
@@ -658,6 +712,8 @@ def segment_rocks(
             view[piece] = next_label
             next_label += 1
     labels = _grow_by_piece(labels, weak, cut_right, cut_down, grow_px)
+    if noise_merge_sigmas > 0:
+        labels = _merge_within_noise(labels, heights, sigma_z, cut_right, cut_down, noise_merge_sigmas)
 
     rocks: list[RockSegment] = []
     footprint = None  # built on first use (the free-space test reads the whole depth map once)

@@ -82,7 +82,7 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    With the half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching
    lost the rows under each rock's top silhouette, where the grazing point lies. These figures are one draw
    of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.4-6.7 % /
-   15.4-17.1 %, and on the sixteen held-out scenes of `make bench` 8.6 % / 23.3 % (125 rocks), and 5.0 % /
+   15.4-17.1 %, and on the sixteen held-out scenes of `make bench` 8.4 % / 23.3 % (125 rocks), and 5.0 % /
    16.8 % on exact disparity (128 rocks)).
 3. **Height** = 99th percentile of the height above the local ground (robust to a stray point).
 4. **Centroid** = volume centroid of the exposed solid, taken as a height field: the points are binned on a

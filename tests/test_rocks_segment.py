@@ -305,3 +305,56 @@ def test_no_pixel_belongs_to_two_rocks():
     seg = segment_rocks(rec, disparity_noise_px=0.1)
     assert len(seg.rocks) >= 2
     assert np.sum([r.mask for r in seg.rocks], axis=0).max() == 1
+
+
+def test_touching_rocks_merge_only_where_they_come_apart_within_the_depth_noise():
+    """Two labelled pieces side by side, their tops 2.0 and 1.6 cm high, 3 sigma_z = 0.9 cm everywhere."""
+    from pipeline.segment import _merge_within_noise
+
+    labels = np.zeros((5, 8), dtype=np.int32)
+    labels[:, :4], labels[:, 4:] = 1, 2
+    heights = np.full((5, 8), 0.010)
+    heights[2, 1], heights[2, 6] = 0.020, 0.016
+    sigma_z = np.full((5, 8), 0.003)
+    no_cut_right, no_cut_down = np.zeros((5, 7), dtype=bool), np.zeros((4, 8), dtype=bool)
+
+    heights[:, 3:5] = 0.015  # the pass: the lower piece stands 0.1 cm above it, within the noise
+    merged = _merge_within_noise(labels, heights, sigma_z, no_cut_right, no_cut_down, 3.0)
+    assert np.array_equal(merged, np.ones_like(labels))
+    # a depth jump all along their common edge: they never touch, whatever the heights
+    jump = no_cut_right.copy()
+    jump[:, 3] = True
+    assert np.array_equal(_merge_within_noise(labels, heights, sigma_z, jump, no_cut_down, 3.0), labels)
+    # no depth noise (exact disparity): nothing can have come apart by noise
+    assert np.array_equal(_merge_within_noise(labels, heights, 0 * sigma_z, no_cut_right, no_cut_down, 3.0), labels)
+
+    heights[:, 3:5] = 0.005  # a low pass: the lower piece stands 1.1 cm above it, more than 3 sigma_z
+    assert np.array_equal(_merge_within_noise(labels, heights, sigma_z, no_cut_right, no_cut_down, 3.0), labels)
+
+
+def test_three_pieces_in_a_row_merge_into_the_lowest_label():
+    from pipeline.segment import _merge_within_noise
+
+    labels = np.repeat(np.repeat(np.array([[1, 2, 3]], dtype=np.int32), 3, axis=1), 3, axis=0)
+    heights = np.full(labels.shape, 0.016)
+    sigma_z = np.full(labels.shape, 0.003)
+    merged = _merge_within_noise(labels, heights, sigma_z, np.zeros((3, 8), bool), np.zeros((2, 9), bool), 3.0)
+    assert np.array_equal(merged, np.ones_like(labels))
+
+
+def test_a_low_rock_in_depth_noise_is_one_target():
+    """A rock whose top (1.7-2.0 cm) is barely over the 1.5 cm core threshold, seen through 0.25 px of disparity
+    noise: its core breaks into islands, which come apart by less than the noise and are merged back into one.
+    Measured over these 12 draws: exactly one target in 11 with the merge (the twelfth also keeps a 43 px
+    fragment), in 4 without it (`noise_merge_sigmas=0`: none, or two or three pieces)."""
+    one, extra = 0, 0
+    for top_semi_axis in (0.024, 0.026, 0.028):
+        for seed in range(4):
+            scene = Scene(rocks=[Ellipsoid((0.0, 1.0), (0.07, 0.05, top_semi_axis), yaw_deg=10)],
+                          width=640, height=480, focal_px=600.0)
+            rec, _, labels = build(scene, disparity_noise_px=0.25, seed=seed)
+            rocks = segment_rocks(rec).rocks
+            on_the_rock = [r for r in rocks if (r.mask & (labels == 1)).sum() > 0.5 * r.mask.sum()]
+            one += len(on_the_rock) == 1
+            extra += len(rocks) - min(len(on_the_rock), 1)
+    assert one >= 11 and extra <= 1
