@@ -44,8 +44,10 @@ The recipe (every choice is a keyword of `segment_rocks`):
    SGBM) precision went from 99.2 % to 100 % and the footprint-area |error| from 8.6 % / 23.3 % (median / p90)
    to 8.4 % / 23.3 %; the shipped scenes' figures did not move.
    A low rock 1.7-2.0 cm high in synthetic noise is one target in 11 of 12 draws, against 4 without the merge
-   (test). Exact disparity has sigma_z = 0, so it never merges. Scenes without an [arm] have their depth noise
-   at ranges of metres, and lose many fragments there (targets before → after): Karlsruhe 46 → 19, Middlebury
+   (test). At long range 3 sigma_z exceeds the 2 cm prominence, so the merge may join pieces that the sweep
+   split; the note on a split counts the rocks it made after the merge (test). Exact disparity has sigma_z = 0,
+   so it never merges. Scenes without an [arm] have their depth noise at ranges of metres, and lose many
+   fragments there (targets before → after): Karlsruhe 46 → 19, Middlebury
    Adirondack 42 → 21, ArtL 18 → 17, Motorcycle 19 → 15, the OpenCV chessboard 35 → 26; Teddy 9, templeRing 2
    and Navcam 0 are unchanged. A merge by the 2 cm prominence instead, the rule of the sweep, also rejoined
    that rock. But it merged bench-stereo-a rock 3 (2.3 cm high) into rock 1, which it touches: recall on the
@@ -482,10 +484,12 @@ def _grow_by_piece(labels: np.ndarray, allowed: np.ndarray, cut_right: np.ndarra
 def _merge_within_noise(labels: np.ndarray, heights: np.ndarray, sigma_z: np.ndarray, cut_right: np.ndarray,
                         cut_down: np.ndarray, sigmas: float) -> np.ndarray:
     """Merge touching rocks (4-neighbours, no depth jump between them) where the lower one stands less than
-    `sigmas` x sigma_z above the highest pass between them: cores that came apart by less than the depth noise."""
+    `sigmas` x sigma_z above the highest pass between them: cores that came apart by less than the depth noise.
+    Returns the merged label of each label 0..n, an index array: the merged labels are `roots[labels]`."""
     count = int(labels.max())
+    roots = np.arange(count + 1)
     if count < 2:
-        return labels
+        return roots
     h = np.nan_to_num(heights, nan=-1.0)
     keys, passes, noise = [], [], []
     for a, b, cut, near, far in ((labels[:, :-1], labels[:, 1:], cut_right, np.s_[:, :-1], np.s_[:, 1:]),
@@ -496,7 +500,7 @@ def _merge_within_noise(labels: np.ndarray, heights: np.ndarray, sigma_z: np.nda
         noise.append(np.maximum(sigma_z[near], sigma_z[far])[touching])
     keys, passes, noise = np.concatenate(keys), np.concatenate(passes), np.concatenate(noise)
     if not len(keys):
-        return labels
+        return roots
     # the highest pass of each pair of rocks, and the depth noise there
     order = np.lexsort((-passes, keys))
     first = np.r_[True, keys[order][1:] != keys[order][:-1]]
@@ -515,8 +519,7 @@ def _merge_within_noise(labels: np.ndarray, heights: np.ndarray, sigma_z: np.nda
         if a != b and min(tops[a], tops[b]) - passes[i] < sigmas * noise[i]:
             parent[max(a, b)] = min(a, b)
             tops[min(a, b)] = max(tops[a], tops[b])
-    roots = np.array([root(k) for k in range(count + 1)])
-    return roots[labels]
+    return np.array([root(k) for k in range(count + 1)])
 
 
 def _components(mask: np.ndarray, cut_right: np.ndarray, cut_down: np.ndarray) -> tuple[int, np.ndarray]:
@@ -686,6 +689,7 @@ def segment_rocks(
     from scipy.ndimage import binary_fill_holes, find_objects
 
     count, cores = _components(strong, cut_right, cut_down)
+    split_regions: list[range] = []  # the labels of the rocks each split region was cut into
     labels = np.zeros((h, w), dtype=np.int32)
     next_label = 1
     dropped_swells = 0
@@ -706,14 +710,21 @@ def segment_rocks(
                                   cut_right[y0:y1, x0:x1 - 1], cut_down[y0:y1 - 1, x0:x1],
                                   float(height_threshold_m), min_pixels, prominence_m)
         if len(pieces) > 1:
-            notes.append(f"touching rocks: one above-ground region split into {len(pieces)} rocks by height")
+            split_regions.append(range(next_label, next_label + len(pieces)))
         for piece in pieces:
             view = labels[y0:y1, x0:x1]
             view[piece] = next_label
             next_label += 1
     labels = _grow_by_piece(labels, weak, cut_right, cut_down, grow_px)
     if noise_merge_sigmas > 0:
-        labels = _merge_within_noise(labels, heights, sigma_z, cut_right, cut_down, noise_merge_sigmas)
+        roots = _merge_within_noise(labels, heights, sigma_z, cut_right, cut_down, noise_merge_sigmas)
+        labels = roots[labels]
+    else:
+        roots = np.arange(next_label)
+    for region in split_regions:  # counted after the merge, which may have joined some pieces again
+        rocks_made = len({int(roots[k]) for k in region})
+        if rocks_made > 1:
+            notes.append(f"touching rocks: one above-ground region split into {rocks_made} rocks by height")
 
     rocks: list[RockSegment] = []
     footprint = None  # built on first use (the free-space test reads the whole depth map once)

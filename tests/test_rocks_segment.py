@@ -319,17 +319,18 @@ def test_touching_rocks_merge_only_where_they_come_apart_within_the_depth_noise(
     no_cut_right, no_cut_down = np.zeros((5, 7), dtype=bool), np.zeros((4, 8), dtype=bool)
 
     heights[:, 3:5] = 0.015  # the pass: the lower piece stands 0.1 cm above it, within the noise
-    merged = _merge_within_noise(labels, heights, sigma_z, no_cut_right, no_cut_down, 3.0)
+    merged = _merge_within_noise(labels, heights, sigma_z, no_cut_right, no_cut_down, 3.0)[labels]
     assert np.array_equal(merged, np.ones_like(labels))
     # a depth jump all along their common edge: they never touch, whatever the heights
     jump = no_cut_right.copy()
     jump[:, 3] = True
-    assert np.array_equal(_merge_within_noise(labels, heights, sigma_z, jump, no_cut_down, 3.0), labels)
+    assert np.array_equal(_merge_within_noise(labels, heights, sigma_z, jump, no_cut_down, 3.0), [0, 1, 2])
     # no depth noise (exact disparity): nothing can have come apart by noise
-    assert np.array_equal(_merge_within_noise(labels, heights, 0 * sigma_z, no_cut_right, no_cut_down, 3.0), labels)
+    assert np.array_equal(_merge_within_noise(labels, heights, 0 * sigma_z, no_cut_right, no_cut_down, 3.0),
+                          [0, 1, 2])
 
     heights[:, 3:5] = 0.005  # a low pass: the lower piece stands 1.1 cm above it, more than 3 sigma_z
-    assert np.array_equal(_merge_within_noise(labels, heights, sigma_z, no_cut_right, no_cut_down, 3.0), labels)
+    assert np.array_equal(_merge_within_noise(labels, heights, sigma_z, no_cut_right, no_cut_down, 3.0), [0, 1, 2])
 
 
 def test_three_pieces_in_a_row_merge_into_the_lowest_label():
@@ -338,8 +339,8 @@ def test_three_pieces_in_a_row_merge_into_the_lowest_label():
     labels = np.repeat(np.repeat(np.array([[1, 2, 3]], dtype=np.int32), 3, axis=1), 3, axis=0)
     heights = np.full(labels.shape, 0.016)
     sigma_z = np.full(labels.shape, 0.003)
-    merged = _merge_within_noise(labels, heights, sigma_z, np.zeros((3, 8), bool), np.zeros((2, 9), bool), 3.0)
-    assert np.array_equal(merged, np.ones_like(labels))
+    roots = _merge_within_noise(labels, heights, sigma_z, np.zeros((3, 8), bool), np.zeros((2, 9), bool), 3.0)
+    assert np.array_equal(roots, [0, 1, 1, 1])
 
 
 def test_a_low_rock_in_depth_noise_is_one_target():
@@ -358,3 +359,16 @@ def test_a_low_rock_in_depth_noise_is_one_target():
             one += len(on_the_rock) == 1
             extra += len(rocks) - min(len(on_the_rock), 1)
     assert one >= 11 and extra <= 1
+
+
+def test_a_split_that_the_noise_merge_undoes_is_not_reported():
+    """Two touching domes (8.4 cm high, their saddle about 2 cm under their tops) are split by the height sweep.
+    With 0.4 px of disparity noise assumed, 3 sigma_z is more than that: the merge joins them again, and then no
+    note may say that the region was split."""
+    scene = Scene(rocks=[Ellipsoid((-0.055, 1.0), (0.08, 0.08, 0.12)), Ellipsoid((0.055, 1.0), (0.08, 0.08, 0.12))],
+                  width=640, height=480, focal_px=600.0)
+    rec, _, _ = build(scene)
+    split = segment_rocks(rec, disparity_noise_px=0.4, noise_merge_sigmas=0)
+    assert len(split.rocks) == 2 and any("split into 2 rocks" in note for note in split.notes)
+    merged = segment_rocks(rec, disparity_noise_px=0.4)
+    assert len(merged.rocks) == 1 and not any("touching rocks" in note for note in merged.notes)
