@@ -44,7 +44,9 @@ The recipe (every choice is a keyword of `segment_rocks`):
    SGBM) precision went from 99.2 % to 100 % and the footprint-area |error| from 8.6 % / 23.3 % (median / p90)
    to 8.4 % / 23.3 %; the shipped scenes' figures did not move.
    A low rock 1.7-2.0 cm high in synthetic noise is one target in 11 of 12 draws, against 4 without the merge
-   (test). At long range 3 sigma_z exceeds the 2 cm prominence, so the merge may join pieces that the sweep
+   (test). On 300 random synthetic scenes of touching rocks (images 97-320 px wide, 0-0.25 px of disparity
+   noise, 562 rocks of at least 100 px), the rocks that are the main part of a target went from 344 to 402, and
+   the rocks held in one target with another from 17 to 25. At long range 3 sigma_z exceeds the 2 cm prominence, so the merge may join pieces that the sweep
    split; the note on a split counts the rocks it made after the merge (test). Exact disparity has sigma_z = 0,
    so it never merges. Scenes without an [arm] have their depth noise at ranges of metres, and lose many
    fragments there (targets before → after): Karlsruhe 46 → 19, Middlebury
