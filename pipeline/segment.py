@@ -29,6 +29,12 @@ The recipe (every choice is a keyword of `segment_rocks`):
 4. **Above-ground cores.** Pixels higher than max(`height_threshold_m` = 1.5 cm, 3 sigma_z(z)) are rock
    cores. Connectivity between 4-neighbours is cut where the depth jumps (more than max(`jump_m`,
    `jump_relative` z, 4 sigma_z)): a rock in front of another one separates from it along its silhouette.
+   Not separated: held-out rover-held-out-311 rock 2, which stands behind rock 4 and shows above its top right
+   (2.85 m away). On exact disparity their common edge jumps by 9.4 cm (median), but 6 of its 38 pixel pairs
+   jump less than 3 % of 2.85 m = 8.6 cm and hold the two together; on dense SGBM the edge is smeared (median
+   0.5 cm). With `jump_relative` = 2 % or 1.5 % the rock is found (held-out B recall 95 % to 97 % on dense SGBM,
+   97 % to 98 % on exact) and nothing changes on the shipped scenes, but held-out B's dense footprint-area p90
+   goes from 24.8 % to 26.2 %. Not changed: the held-out scenes are the ones no choice is made on.
 5. **Touching rocks.** Each core component is swept upwards in 1 cm height levels; if at some level it falls
    apart into two or more parts, each of at least `min_pixels` pixels and standing at least `prominence_m`
    above that level, the parts are seeds and the rest of the component goes to its nearest seed (a watershed
