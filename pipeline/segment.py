@@ -34,7 +34,8 @@ The recipe (every choice is a keyword of `segment_rocks`):
    jump less than 3 % of 2.85 m = 8.6 cm and hold the two together; on dense SGBM the edge is smeared (median
    0.5 cm). With `jump_relative` = 2 % or 1.5 % the rock is found (held-out B recall 95 % to 97 % on dense SGBM,
    97 % to 98 % on exact) and nothing changes on the shipped scenes, but held-out B's dense footprint-area p90
-   goes from 24.8 % to 26.2 %. Not changed: the held-out scenes are the ones no choice is made on.
+   goes from 24.8 % to 26.2 %. Not changed: the new value would be picked on the held-out scenes, which are
+   there to check choices, not to make them, and their p90 got worse.
 5. **Touching rocks.** Each core component is swept upwards in 1 cm height levels; if at some level it falls
    apart into two or more parts, each of at least `min_pixels` pixels and standing at least `prominence_m`
    above that level, the parts are seeds and the rest of the component goes to its nearest seed (a watershed
