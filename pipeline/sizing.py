@@ -78,7 +78,10 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    8.1 / 8.9 % median against 6.2 / 6.4 / 6.7 / 6.5 / 7.4 / 9.2 %, all 245 rocks 7.3 % / 19.5 % against 7.5 % /
    21.1 %), because exact disparity got worse (shipped 3.9 % / 9.5 % to 5.4 % / 9.9 %, all 256 rocks 4.4 % to
    5.4 % median): the median cuts the far end where a rock's back is narrow. The same median of each slice's
-   front moved nothing (7.4 % / 20.8 % over the 245 rocks): the front is not where the noise is.
+   front moved nothing (7.4 % / 20.8 % over the 245 rocks): the front is not where the noise is. Nor did a
+   running median of the depth along the mask's outer contour (over 3, 5 or 7 contour pixels, each pixel's own
+   ray kept): over those 245 rocks 7.1-7.7 % / 20.1-20.5 %, but exact disparity went from 3.9 % / 9.5 % to
+   6.8-7.7 % / 13.0-21.2 % on the shipped scenes (depth is not smooth along a silhouette's pixel steps).
    With the half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching
    lost the rows under each rock's top silhouette, where the grazing point lies. These figures are one draw
    of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.4-6.7 % /
