@@ -58,7 +58,10 @@ the measured pixels too (where it is within 1 px, or 0.3 px, of the match): on t
 Nor did filling an occlusion (a hole left of a rise in disparity, no wider than the rise) with the disparity of its
 left neighbour, the background, instead of the WLS filter's: on the shipped scenes 6.3 / 15.8 % against 6.2 / 15.8 %.
 Filled points do not make a rock's outline (`pipeline.sizing`): the ground taken into a mask that moves its outline
-is ground that passed the left-right check (`pipeline.segment`, step 7).
+is ground that passed the left-right check (`pipeline.segment`, step 7). Nor did SGBM's uniqueness check (off
+here): with a ratio of 5 or 10 the dense footprint-area |error| went from 6.2 / 15.8 % to 6.3 / 15.9 % and
+5.9 / 15.5 % on the shipped scenes, but from 7.4 / 20.0 % to 7.6 / 20.2 % and 8.2 / 22.5 % and from 9.2 / 24.8 % to
+10.3 / 25.5 % and 9.7 / 24.0 % on the two sets of eight held-out scenes.
 
 All steps are whole-array OpenCV / NumPy operations: no Python loop over pixels.
 """
