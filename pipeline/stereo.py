@@ -62,6 +62,9 @@ is ground that passed the left-right check (`pipeline.segment`, step 7). Nor did
 here): with a ratio of 5 or 10 the dense footprint-area |error| went from 6.2 / 15.8 % to 6.3 / 15.9 % and
 5.9 / 15.5 % on the shipped scenes, but from 7.4 / 20.0 % to 7.6 / 20.2 % and 8.2 / 22.5 % and from 9.2 / 24.8 % to
 10.3 / 25.5 % and 9.7 / 24.0 % on the two sets of eight held-out scenes.
+The block is 3 x 3. Blocks of 1 and 5 gave 11.3 / 23.8 % and 7.8 / 20.6 % on the shipped scenes, 9.8 / 28.3 % and
+9.0 / 22.6 % and 10.4 / 37.4 % and 8.6 / 23.4 % on the two held-out sets (against 6.2 / 15.8 %, 7.4 / 20.0 % and
+9.2 / 24.8 %): one pixel is too noisy, and five carry a rock's edge further into the ground.
 
 All steps are whole-array OpenCV / NumPy operations: no Python loop over pixels.
 """
