@@ -64,7 +64,7 @@ here): with a ratio of 5 or 10 the dense footprint-area |error| went from 6.2 / 
 10.3 / 25.5 % and 9.7 / 24.0 % on the two sets of eight held-out scenes.
 The block is 3 x 3. Blocks of 1 and 5 gave 11.3 / 23.8 % and 7.8 / 20.6 % on the shipped scenes, 9.8 / 28.3 % and
 9.0 / 22.6 % and 10.4 / 37.4 % and 8.6 / 23.4 % on the two held-out sets (against 6.2 / 15.8 %, 7.4 / 20.0 % and
-9.2 / 24.8 %): one pixel is too noisy, and five carry a rock's edge further into the ground.
+9.2 / 24.8 %). The signed median error was +8.3 to +9.9 % with one pixel and -1.9 to -3.8 % with five.
 
 All steps are whole-array OpenCV / NumPy operations: no Python loop over pixels.
 """
