@@ -66,8 +66,8 @@ The block is 3 x 3. Blocks of 1 and 5 gave 11.3 / 23.8 % and 7.8 / 20.6 % on the
 9.0 / 22.6 % and 10.4 / 37.4 % and 8.6 / 23.4 % on the two held-out sets (against 6.2 / 15.8 %, 7.4 / 20.0 % and
 9.2 / 24.8 %). The signed median error was +8.3 to +9.9 % with one pixel and -1.9 to -3.8 % with five.
 The mean of the 3 x 3 and the 5 x 5 match, where both are measured and agree within 1 px, gave 5.8 / 15.4 %,
-6.6 / 20.8 % and 9.5 / 23.2 % (all 155 rocks 7.4 / 21.1 % against 7.9 / 21.9 %), for twice the matching time;
-not kept, since it meets neither bound and would take the pair to about 1 s.
+6.6 / 20.8 % and 9.5 / 23.2 % (all 155 rocks 7.4 / 21.1 % against 7.9 / 21.9 %). Not kept: it meets neither
+bound on the shipped scenes, and it matches every pair twice (one match takes 0.43-0.63 s, step 6; not timed).
 
 All steps are whole-array OpenCV / NumPy operations: no Python loop over pixels.
 """
