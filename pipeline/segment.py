@@ -53,14 +53,14 @@ The recipe (every choice is a keyword of `segment_rocks`):
    A low rock 1.7-2.0 cm high in synthetic noise is one target in 11 of 12 draws, against 4 without the merge
    (test). On 300 random synthetic scenes of touching rocks (images 97-320 px wide, 0-0.25 px of disparity
    noise, 562 rocks of at least 100 px), the rocks that are the main part of a target went from 344 to 402, and
-   the rocks held in one target with another from 17 to 25. At long range 3 sigma_z exceeds the 2 cm prominence, so the merge may join pieces that the sweep
-   split; the note on a split counts the rocks it made after the merge (test). Exact disparity has sigma_z = 0,
-   so it never merges. Scenes without an [arm] have their depth noise at ranges of metres, and lose many
-   fragments there (targets before → after): Karlsruhe 46 → 19, Middlebury
-   Adirondack 42 → 21, ArtL 18 → 17, Motorcycle 19 → 15, the OpenCV chessboard 35 → 26; Teddy 9, templeRing 2
-   and Navcam 0 are unchanged. A merge by the 2 cm prominence instead, the rule of the sweep, also rejoined
-   that rock. But it merged bench-stereo-a rock 3 (2.3 cm high) into rock 1, which it touches: recall on the
-   shipped scenes went from 30 to 29 of 33 (dense SGBM), in every noise draw.
+   the rocks held in one target with another from 17 to 25. At long range 3 sigma_z exceeds the 2 cm
+   prominence, so the merge may join pieces that the sweep split; the note on a split counts the rocks it made
+   after the merge (test). Exact disparity has sigma_z = 0, so it never merges. Scenes without an [arm] have
+   their depth noise at ranges of metres, and lose many fragments there (targets before → after): Karlsruhe
+   46 → 19, Middlebury Adirondack 42 → 21, ArtL 18 → 17, Motorcycle 19 → 15, the OpenCV chessboard 35 → 26;
+   Teddy 9, templeRing 2 and Navcam 0 are unchanged. A merge by the 2 cm prominence instead, the rule of the
+   sweep, also rejoined that rock. But it merged bench-stereo-a rock 3 (2.3 cm high) into rock 1, which it
+   touches: recall on the shipped scenes went from 30 to 29 of 33 (dense SGBM), in every noise draw.
    Not solved: a small rock leaning on a bigger one. In rover-stereo-b rock 3 leans on rock 2, and the saddle
    between them is only 0.6-0.9 cm under rock 3's top, on exact disparity too, so they stay one target. Three
    more cues were measured on every part that stands 0.5-2 cm above its saddle (levels of 2.5 mm, dense SGBM,

@@ -362,9 +362,9 @@ def test_a_low_rock_in_depth_noise_is_one_target():
 
 
 def test_a_split_that_the_noise_merge_undoes_is_not_reported():
-    """Two touching domes (8.4 cm high, their saddle about 2 cm under their tops) are split by the height sweep.
-    With 0.4 px of disparity noise assumed, 3 sigma_z is more than that: the merge joins them again, and then no
-    note may say that the region was split."""
+    """Two touching domes 8.4 cm high, whose saddle lies more than the sweep's 2 cm under their tops, are split
+    by the height sweep. With 0.4 px of disparity noise assumed, 3 sigma_z is more than that depth: the merge joins
+    them again, and then no note may say that the region was split."""
     scene = Scene(rocks=[Ellipsoid((-0.055, 1.0), (0.08, 0.08, 0.12)), Ellipsoid((0.055, 1.0), (0.08, 0.08, 0.12))],
                   width=640, height=480, focal_px=600.0)
     rec, _, _ = build(scene)
