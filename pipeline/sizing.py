@@ -47,17 +47,21 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    a fixed fraction of the grazing ray's run to the ground 3.9-8.8 % median for fractions 0.1-0.3 (not
    kept: the fraction would be fitted to these scenes); a circle fitted to the slice's profile behind its top
    9.0 % / 21 %; a free ellipsoid fitted to the visible points 19-66 % median (unconstrained behind);
-   this circle 3.9 % / 9.5 % / -2.5 % (dense SGBM: 6.2 % / 15.8 % / +4.0 %, where the outline of the measured
-   points completed with the true back would give 5.4 % / 11.7 % / +5.4 %: what is left on dense SGBM is the
-   noise of the points at the outline, which pushes every extreme outwards, more than the hidden back. That
-   noise sits in the top rows under each rock's silhouette, where the matching window takes in the ground
-   behind: median |disparity error| 0.35-0.49 px in the top row and 0.18-0.67 px in the next, against
-   0.09-0.11 px eight rows in; the true disparity in the top one or two rows alone would give 4.1-4.4 % /
-   14.3-14.8 %. Re-matching those rows with a window that hangs below the pixel, inside the mask, slanted by
-   the disparity gradient of the rows beneath, took their error from 0.20-0.53 px to 0.08-0.20 px (top three
-   rows), and on the shipped scenes gave 6.5 % / 15.2 %, 4.8 % / 14.6 % and 5.5 % / 16.0 % for one, two and
-   three rows; on the first eight held-out scenes of `make bench` (seeds 111-114, 211-214) it was worse
-   than without (8.1-10.3 % / 19.4-23.9 % against 7.5 % / 20.1 %): not kept.
+   this circle 3.9 % / 9.5 % / -2.5 % (dense SGBM before `pipeline.silhouette`: 6.2 % / 15.8 % / +4.0 %, where
+   the outline of the measured points completed with the true back would give 5.4 % / 11.7 % / +5.4 %: what is
+   left on dense SGBM is the noise of the points at the outline, which pushes every extreme outwards, more than
+   the hidden back. That noise sits in the top rows under each rock's silhouette, where the matching window takes
+   in the ground behind: median |disparity error| 0.35-0.49 px in the top row and 0.18-0.67 px in the next,
+   against 0.09-0.11 px eight rows in; the true disparity in the top one or two rows alone would give 4.1-4.4 % /
+   14.3-14.8 %. Re-matching those rows with a window that hangs below the pixel, inside the mask, slanted by the
+   disparity gradient of the rows beneath, took their error from 0.20-0.53 px to 0.08-0.20 px (top three rows),
+   and on the shipped scenes gave 6.5 % / 15.2 %, 4.8 % / 14.6 % and 5.5 % / 16.0 % for one, two and three rows;
+   on the first eight held-out scenes of `make bench` (seeds 111-114, 211-214) it was worse than without
+   (8.1-10.3 % / 19.4-23.9 % against 7.5 % / 20.1 %), and it was not kept then. It re-matched only the pixels
+   SGBM had measured. `pipeline.silhouette` now re-matches the top two rows, the pixels the left-right check
+   rejected as well, with a window of two rows: shipped 4.9 % / 15.6 % / +0.7 %, sixteen held-out scenes 7.3 % /
+   18.5 % (its module docstring has the figures). The figures in the rest of this paragraph were measured before
+   it, on SGBM's disparity alone.
    Also tried on dense SGBM and not kept, each scored on the shipped scenes, three other noise draws and sixteen
    held-out scenes: the top two rows' disparity replaced by that of the rows beneath (held constant:
    5.4 % / 15.0 % shipped but 11.0 % / 26.3 % and 6.4 % / 23.0 % on the two sets of eight held-out scenes;

@@ -242,6 +242,7 @@ def evaluate_rendered(datasets, *, true_disparity: bool, min_visible_px: int = 4
     from datasets import read_pfm
     from pipeline.cloud import match_inside_right
     from pipeline.segment import segment_rocks
+    from pipeline.silhouette import refine_rock_tops
     from pipeline.targets import measure_targets
 
     scenes, rows = [], []
@@ -258,6 +259,7 @@ def evaluate_rendered(datasets, *, true_disparity: bool, min_visible_px: int = 4
         started = time.perf_counter()
         options = {"disparity_noise_px": 0.0, "ignore_outside_right": False} if true_disparity else {}
         segmentation = segment_rocks(rec, **options)
+        rec, segmentation = refine_rock_tops(rec, segmentation, **options)
         seconds["segment"] += time.perf_counter() - started
         started = time.perf_counter()
         targets = measure_targets(rec, segmentation)

@@ -111,12 +111,14 @@ def _run_loaded(dataset, out_dir: Path, settings: dict, stage: "_Stages") -> dic
 
     from pipeline.reconstruct import reconstruct
     from pipeline.segment import segment_rocks
+    from pipeline.silhouette import refine_rock_tops
 
     # Deterministic: the segmentation seeds Open3D's RANSAC and OpenCV's RNG (GrabCut) right before each use.
     stage("reconstruct")
     reconstruction = reconstruct(dataset)
     stage("segment")
     segmentation = segment_rocks(reconstruction)
+    reconstruction, segmentation = refine_rock_tops(reconstruction, segmentation)
     stage("measure")
     targets = []
     if dataset.arm is not None:
