@@ -130,10 +130,13 @@ The recipe (every choice is a keyword of `segment_rocks`):
    image, step 2): only its part inside the stereo overlap was measured, so it is cut there just as at the
    image border (`cut_by_stereo_view` says which).
 10. **Ids** are 1..n in raster order of each mask's first pixel (top to bottom, then left to right).
+
+`remeasure_rocks` takes the rocks' points again, masks kept, from a reconstruction whose disparity was refined
+under them (`pipeline.silhouette`, which re-matches the rows under each rock's top silhouette).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -442,6 +445,48 @@ def _main_cluster(inside: np.ndarray, points: np.ndarray, fx: float, depth: np.n
     kept = np.zeros(inside.size, dtype=bool)
     kept[index[labels == biggest]] = True
     return kept.reshape(inside.shape)
+
+
+def _rock_pixels(mask: np.ndarray, points: np.ndarray, valid: np.ndarray, depth: np.ndarray, fx: float,
+                 main_cluster_only: bool) -> np.ndarray:
+    """The pixels of a rock's mask whose points are the rock's (its main 3-D cluster, or all valid ones)."""
+    inside = mask & valid
+    return _main_cluster(inside, points, fx, depth) if main_cluster_only else inside
+
+
+def remeasure_rocks(rec: Reconstruction, segmentation: Segmentation, *, ignore_outside_right: bool = True,
+                    main_cluster_only: bool = True) -> Segmentation:
+    """The same rocks with the same masks, their points taken again from `rec`: a reconstruction of the same
+    scene whose disparity was refined under the masks (`pipeline.silhouette`). Each rock keeps its mask, id and
+    flags; its points, colours, measured flags and height, and the heights map under its mask, are new. The
+    main 3-D cluster is taken again (a re-matched pixel can land apart from the rock like any other)."""
+    if segmentation.frame == "arm":
+        points_all = rec.points_arm().astype(np.float64)
+    else:
+        points_all = rec.points_camera.astype(np.float64)
+    depth = rec.points_camera[..., 2].astype(np.float64)
+    valid = np.isfinite(points_all).all(axis=2) & (depth > 0)
+    if ignore_outside_right and rec.right is not None and rec.disparity is not None:
+        valid &= match_inside_right(rec.disparity)
+    heights = None if segmentation.heights is None else segmentation.heights.copy()
+    rocks = []
+    for rock in segmentation.rocks:
+        r0, r1, c0, c1 = rock.bbox if rock.bbox is not None else (0, depth.shape[0], 0, depth.shape[1])
+        window = (slice(r0, r1), slice(c0, c1))
+        inside = _rock_pixels(rock.mask[window], points_all[window], valid[window], depth[window],
+                              rec.intrinsics.fx, main_cluster_only)
+        rock_points = points_all[window][inside]
+        if len(rock_points) < 3:  # nothing left to measure: keep what the rock had
+            rocks.append(rock)
+            continue
+        rock_heights = segmentation.ground.height(rock_points)
+        if heights is not None:
+            heights[window][inside] = rock_heights
+        rocks.append(replace(
+            rock, points_arm=rock_points, colors=rec.left[window][inside].astype(np.float64) / 255.0,
+            measured=rec.measured[window][inside] if rec.measured is not None else None,
+            height_m=float(np.nanmax(rock_heights)) if np.isfinite(rock_heights).any() else 0.0))
+    return replace(segmentation, rocks=rocks, heights=heights)
 
 
 def _grow(labels: np.ndarray, allowed: np.ndarray, cut_right: np.ndarray, cut_down: np.ndarray,
@@ -770,9 +815,8 @@ def segment_rocks(
         if pixel_count < min_pixels:  # too small whatever its 3-D cluster: skip the clustering
             dropped_small += 1
             continue
-        inside = mask & valid[window]
-        if main_cluster_only:
-            inside = _main_cluster(inside, points[window], rec.intrinsics.fx, depth[window])
+        inside = _rock_pixels(mask, points[window], valid[window], depth[window], rec.intrinsics.fx,
+                              main_cluster_only)
         rock_points = points[window][inside]
         if len(rock_points) < 3:
             dropped_small += 1

@@ -26,22 +26,30 @@ Measured the same way (the shipped scenes; eight held-out scenes of seeds 111-11
 0.24 / 0.27 px where it had been filled (1.5-1.6 px), of the next row 0.10 / 0.09 / 0.10 px (0.22-0.25);
 signed +0.04..+0.06 px in the top row, where the window's second row lies a little nearer (a window of three
 rows: +0.10..+0.11 px). Each re-matched pixel counts as measured: its error is that of SGBM's measured top
-rows or less. `refine_rock_tops` applies this to every rock of a segmentation and segments again on the
-refined disparity: the top rows' heights, and so the masks, change with it.
+rows or less. `refine_rock_tops` applies this to every rock of a segmentation and takes each rock's points
+again from the refined disparity, keeping its mask (`pipeline.segment.remeasure_rocks`, which also takes the
+main 3-D cluster again: a few re-matched pixels land apart from the rock, and kept they stretch the
+footprint: over the 245 rocks below, 7.7 % / 18.0 % without taking it again).
 
 The rocks' dense footprint-area |error| (median / p90, signed median; `pipeline.sizing`), before -> after:
 shipped 6.2 / 15.8 % (+4.0 %) -> 4.9 / 15.6 % (+0.7 %); three other draws of their sensor noise 6.4 / 15.4,
-6.7 / 17.1, 6.5 / 15.5 % -> 6.4 / 18.6, 6.4 / 19.2, 6.9 / 12.4 %; the two sets of eight held-out scenes
-7.4 / 20.0 and 9.2 / 24.8 % -> 6.9 / 17.3 and 7.3 / 19.1 %; all 245 rocks 7.5 / 21.1 % (+3.5 %) -> 6.5 /
-18.4 % (-0.9 %). The p90 of two noise draws got worse: 30 rocks give a p90 between their third and fourth
-worst. The top two rows were chosen before any of these figures (the true disparity there alone takes the
-shipped figures to 4.1-4.4 % / 14.3-14.8 %, `pipeline.sizing`). The rest was not: re-matching only the pixels
-SGBM had measured, with a window of three rows (an earlier session's variant), gave 4.8 / 14.9 % shipped but
-9.4 / 21.0 % and 7.5 / 22.0 % on the held-out sets; a window of two rows (for its smaller bias) 4.6 / 18.2 %,
-8.7 / 17.4 % and 7.0 / 18.8 %; then the pixels the left-right check had rejected were re-matched as well (the
-top row's grazing points, where it rejects them). Those choices saw the held-out figures, which are therefore
-less independent than their name says. Refining costs about 0.5 s per scene
-(the second segmentation, mostly).
+6.7 / 17.1, 6.5 / 15.5 % -> 6.4 / 18.6, 7.0 / 19.2, 6.9 / 12.4 %; the two sets of eight held-out scenes
+7.4 / 20.0 and 9.2 / 24.8 % -> 6.9 / 17.3 and 7.5 / 20.4 %; all 245 rocks 7.5 / 21.1 % (+3.5 %) -> 6.7 /
+18.8 % (-0.9 %). The p90 of two noise draws got worse: 30 rocks give a p90 between their third and fourth
+worst. Segmenting the refined reconstruction again instead (masks recomputed from the refined heights) gave
+4.9 / 15.6 %, 6.4 / 18.6, 6.4 / 19.2, 6.9 / 12.4 %, 7.2 / 17.3 and 7.3 / 19.1 %, all 245 rocks 6.7 / 18.4 %,
+but it costs a second segmentation (0.5-0.7 s per 1024 x 768 scene on 2 cores, against 0.19-0.20 s for the
+re-match and `remeasure_rocks`), and the images-to-map time of a scene has a 2 s target (`make bench`, topic
+`end_to_end`). The top two rows were chosen before any of these figures (the true disparity there alone takes
+the shipped figures to 4.1-4.4 % / 14.3-14.8 %, `pipeline.sizing`). The rest was not. Segmenting again after
+each, re-matching only the pixels SGBM had measured with a window of three rows (an earlier session's
+variant) gave 4.8 / 14.9 % shipped but 9.4 / 21.0 % and 7.5 / 22.0 % on the held-out sets; with a window of
+two rows (for its smaller bias) 4.7 / 18.2 %, 8.7 / 17.4 % and 7.0 / 18.8 %; then the pixels the left-right
+check had rejected were re-matched as well (the top row's grazing points, where it rejects them). Those
+choices saw the held-out figures, which are therefore less independent than their name says. Re-matching the
+rocks' regions before GrabCut snaps them to the image (which one pass of the segmentation could do)
+gave 6.9 / 19.3 % over the 245 rocks: the snapped mask's top row is the rock's, the region's is often the
+ground behind.
 
 Only a matcher's disparity is refined (a Reconstruction with `measured`): an exact disparity (a rendered scene's
 truth) has nothing to gain.
@@ -88,14 +96,23 @@ def _gather(image: np.ndarray, r: np.ndarray, c: np.ndarray, dr: np.ndarray, dc:
 
 
 def rematch_top_rows(left: np.ndarray, right: np.ndarray, disparity: np.ndarray, measured: np.ndarray,
-                     mask: np.ndarray, rows: int = 2, window_rows: int = 2):
+                     mask: np.ndarray, rows: int = 2, window_rows: int = 2, bbox=None):
     """Re-match the top `rows` pixels of each column of `mask` (see the module docstring).
 
-    left, right: rectified (H, W, 3) or (H, W) images; disparity (H, W) float with NaN; measured (H, W) bool.
+    left, right: rectified (H, W, 3) or (H, W) images; disparity (H, W) float with NaN; measured (H, W) bool;
+    bbox: optional (row0, row1, col0, col1) holding the whole mask (RockSegment.bbox), to look only there.
     Returns (r, c, d): the pixels re-matched and their new disparities (pixels without a confident match are
     left out).
     """
-    r, c = _top_pixels(np.asarray(mask, dtype=bool), rows)
+    mask = np.asarray(mask, dtype=bool)
+    if bbox is not None:
+        # Only the rows from the mask's top to FIT_ROWS[1] rows under its bottom matter (the rows of the right
+        # image are read whole: a match lies up to the disparity to the left).
+        rows_used = slice(bbox[0], min(bbox[1] + FIT_ROWS[1], mask.shape[0]))
+        r, c, d = rematch_top_rows(left[rows_used], right[rows_used], disparity[rows_used], measured[rows_used],
+                                   mask[rows_used], rows=rows, window_rows=window_rows)
+        return r + bbox[0], c, d
+    r, c = _top_pixels(mask, rows)
     empty = (np.zeros(0, dtype=int), np.zeros(0, dtype=int), np.zeros(0))
     if len(r) == 0:
         return empty
@@ -157,13 +174,15 @@ def rematch_top_rows(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
     return r[interior], c[interior], new[interior]
 
 
-def refine_rock_tops(rec: Reconstruction, segmentation, rows: int = 2, **segment_options):
-    """`rematch_top_rows` for every rock of `segmentation`, then `segment_rocks(refined, **segment_options)`.
+def refine_rock_tops(rec: Reconstruction, segmentation, rows: int = 2, *, ignore_outside_right: bool = True,
+                     main_cluster_only: bool = True):
+    """`rematch_top_rows` for every rock of `segmentation`, then each rock's points taken again from the refined
+    disparity (`pipeline.segment.remeasure_rocks`: same masks, main 3-D cluster taken again).
 
     Returns (refined reconstruction, its segmentation); the inputs themselves when there is nothing to refine
     (no right image, no `measured`: an exact disparity, or no rocks).
     """
-    from pipeline.segment import segment_rocks
+    from pipeline.segment import remeasure_rocks
 
     if rows <= 0 or rec.right is None or rec.measured is None or not rec.baseline_m or not segmentation.rocks:
         return rec, segmentation
@@ -171,7 +190,8 @@ def refine_rock_tops(rec: Reconstruction, segmentation, rows: int = 2, **segment
     measured = rec.measured.copy()
     count = 0
     for rock in segmentation.rocks:
-        r, c, d = rematch_top_rows(rec.left, rec.right, rec.disparity, rec.measured, rock.mask, rows=rows)
+        r, c, d = rematch_top_rows(rec.left, rec.right, rec.disparity, rec.measured, rock.mask, rows=rows,
+                                   bbox=rock.bbox)
         disparity[r, c] = d
         measured[r, c] = True
         count += len(r)
@@ -181,10 +201,11 @@ def refine_rock_tops(rec: Reconstruction, segmentation, rows: int = 2, **segment
     if rec.confidence is not None:
         confidence = rec.confidence.copy()
         confidence[measured & ~rec.measured] = 1.0
+    disparity = disparity.astype(np.float32)
     refined = dataclasses.replace(
-        rec, disparity=disparity.astype(np.float32), measured=measured, confidence=confidence,
-        points_camera=points_from_disparity(disparity.astype(np.float32), rec.intrinsics, rec.baseline_m,
-                                            rec.doffs),
+        rec, disparity=disparity, measured=measured, confidence=confidence,
+        points_camera=points_from_disparity(disparity, rec.intrinsics, rec.baseline_m, rec.doffs),
         notes=[*rec.notes, f"{count} disparities under the rocks' top silhouettes matched again with a window "
                            "inside the rock (pipeline.silhouette)"])
-    return refined, segment_rocks(refined, **segment_options)
+    return refined, remeasure_rocks(refined, segmentation, ignore_outside_right=ignore_outside_right,
+                                    main_cluster_only=main_cluster_only)

@@ -60,7 +60,7 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    (8.1-10.3 % / 19.4-23.9 % against 7.5 % / 20.1 %), and it was not kept then. It re-matched only the pixels
    SGBM had measured. `pipeline.silhouette` now re-matches the top two rows, the pixels the left-right check
    rejected as well, with a window of two rows: shipped 4.9 % / 15.6 % / +0.7 %, sixteen held-out scenes 7.3 % /
-   18.5 % (its module docstring has the figures). The figures in the rest of this paragraph were measured before
+   19.2 % (its module docstring has the figures). The figures in the rest of this paragraph were measured before
    it, on SGBM's disparity alone.
    Also tried on dense SGBM and not kept, each scored on the shipped scenes, three other noise draws and sixteen
    held-out scenes: the top two rows' disparity replaced by that of the rows beneath (held constant:

@@ -372,3 +372,32 @@ def test_a_split_that_the_noise_merge_undoes_is_not_reported():
     assert len(split.rocks) == 2 and any("split into 2 rocks" in note for note in split.notes)
     merged = segment_rocks(rec, disparity_noise_px=0.4)
     assert len(merged.rocks) == 1 and not any("touching rocks" in note for note in merged.notes)
+
+
+def test_remeasuring_keeps_the_masks_and_takes_the_points_from_the_new_disparity():
+    import dataclasses
+
+    from pipeline.cloud import points_from_disparity
+    from pipeline.segment import remeasure_rocks
+
+    rec, _, _ = build(three_rocks())
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    disparity = rec.disparity.copy()
+    rock = seg.rocks[1]
+    rows, cols = np.nonzero(rock.mask)
+    top = rows == rows.min()
+    disparity[rows[top], cols[top]] += 0.5  # a refined top row: nearer, still on the rock
+    stray = (rows[len(rows) // 2], cols[len(rows) // 2])
+    disparity[stray] *= 3  # a pixel whose new point lies far in front of the rock
+    moved = dataclasses.replace(rec, disparity=disparity, points_camera=points_from_disparity(
+        disparity, rec.intrinsics, rec.baseline_m))
+    again = remeasure_rocks(moved, seg)
+    assert [r.id for r in again.rocks] == [r.id for r in seg.rocks]
+    assert all((a.mask == b.mask).all() for a, b in zip(again.rocks, seg.rocks))
+    new = again.rocks[1].points_arm
+    expected = moved.points_arm()[rows[top], cols[top]]
+    assert all(np.isclose(new, p, atol=1e-6).all(axis=1).any() for p in expected)  # the moved top row is in
+    assert not np.isclose(new, moved.points_arm()[stray], atol=1e-6).all(axis=1).any()  # the stray one is not
+    assert len(new) == len(seg.rocks[1].points_arm) - 1
+    for a, b in ((again.rocks[0], seg.rocks[0]), (again.rocks[2], seg.rocks[2])):  # the others did not move
+        assert np.allclose(a.points_arm, b.points_arm)

@@ -8,6 +8,7 @@ import pytest
 from scipy.ndimage import gaussian_filter
 
 from pipeline.silhouette import refine_rock_tops, rematch_top_rows
+from test_rocks_synthetic import build, three_rocks
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -112,3 +113,30 @@ def test_on_a_rendered_scene_the_top_rows_get_closer_to_the_true_disparity():
     refined, seg2 = refine_rock_tops(rec, seg)
     assert refined.measured.sum() > rec.measured.sum() and len(seg2.rocks) == len(seg.rocks)
     assert any("top silhouettes matched again" in note for note in refined.notes)
+
+
+def test_refining_a_ray_cast_scene_restores_the_top_rows_and_keeps_the_masks():
+    """The analytic scene of tests/test_rocks_synthetic.py (ray-cast, textured) with its rocks' top two rows
+    pulled 0.5 px towards the background, as if SGBM had matched them."""
+    import dataclasses
+
+    from pipeline.cloud import points_from_disparity
+    from pipeline.segment import segment_rocks
+
+    rec, _, _ = build(three_rocks())
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    disparity = rec.disparity.copy()
+    band = np.zeros(disparity.shape, dtype=bool)
+    for rock in seg.rocks:
+        r, c = np.nonzero(rock.mask)
+        for col in np.unique(c):
+            band[r[c == col].min():r[c == col].min() + 2, col] = True
+    disparity[band] -= 0.5
+    pulled = dataclasses.replace(rec, disparity=disparity, measured=np.isfinite(disparity),
+                                 points_camera=points_from_disparity(disparity, rec.intrinsics, rec.baseline_m))
+    refined, again = refine_rock_tops(pulled, seg)
+    fixed = band & (refined.disparity != disparity)
+    assert fixed.sum() >= 0.8 * band.sum()
+    assert np.median(np.abs(refined.disparity - rec.disparity)[fixed]) < 0.1
+    assert np.array_equal(refined.disparity[~band], disparity[~band])  # nothing else is touched
+    assert all((a.mask == b.mask).all() for a, b in zip(again.rocks, seg.rocks))
