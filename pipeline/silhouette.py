@@ -49,7 +49,10 @@ check had rejected were re-matched as well (the top row's grazing points, where 
 choices saw the held-out figures, which are therefore less independent than their name says. Re-matching the
 rocks' regions before GrabCut snaps them to the image (which one pass of the segmentation could do)
 gave 6.9 / 19.3 % over the 245 rocks: the snapped mask's top row is the rock's, the region's is often the
-ground behind.
+ground behind. Nor were the other edges worth re-matching (every mask pixel within 2 px of the bottom, or of
+the left and right ends of each row, with the mask's pixels in a 7 x 7 box as the window and the plane from the
+measured pixels farther in, after the top rows): over the 245 rocks 6.9 / 19.2 % and 8.8 / 22.8 % (signed
+-4.4 %: the lateral ones narrow the footprint).
 
 Only a matcher's disparity is refined (a Reconstruction with `measured`): an exact disparity (a rendered scene's
 truth) has nothing to gain.
@@ -62,6 +65,9 @@ import numpy as np
 
 from pipeline.cloud import points_from_disparity
 from pipeline.reconstruction import Reconstruction
+from pipeline.segment import Segmentation, remeasure_rocks
+
+__all__ = ["rematch_top_rows", "refine_rock_tops"]
 
 FIT_ROWS = (1, 8)
 """Rows under the pixel whose measured disparities give the plane (start, stop)."""
@@ -174,16 +180,14 @@ def rematch_top_rows(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
     return r[interior], c[interior], new[interior]
 
 
-def refine_rock_tops(rec: Reconstruction, segmentation, rows: int = 2, *, ignore_outside_right: bool = True,
-                     main_cluster_only: bool = True):
+def refine_rock_tops(rec: Reconstruction, segmentation: Segmentation, rows: int = 2, *,
+                     ignore_outside_right: bool = True, main_cluster_only: bool = True):
     """`rematch_top_rows` for every rock of `segmentation`, then each rock's points taken again from the refined
     disparity (`pipeline.segment.remeasure_rocks`: same masks, main 3-D cluster taken again).
 
     Returns (refined reconstruction, its segmentation); the inputs themselves when there is nothing to refine
     (no right image, no `measured`: an exact disparity, or no rocks).
     """
-    from pipeline.segment import remeasure_rocks
-
     if rows <= 0 or rec.right is None or rec.measured is None or not rec.baseline_m or not segmentation.rocks:
         return rec, segmentation
     disparity = rec.disparity.copy()
