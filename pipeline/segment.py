@@ -70,7 +70,10 @@ The recipe (every choice is a keyword of `segment_rocks`):
    saddle under the straight line between the two tops: 1.3 and 3.2 cm for the two pairs, up to 3.6 cm within
    single rocks. The third was the image gradient along a marker watershed (cv2.watershed) between the two
    tops, over the region's median gradient: 1.1-1.5 for the pairs, up to 2.3 within single rocks (the line
-   follows the texture). None of the three separates them.
+   follows the texture). None of the three separates them. Nor does the footprint seen from above (the rock's
+   points binned on the ground plane): the pair's has no notch where the two meet (deepest convexity defect 0,
+   solidity 0.83), while single rocks reach defects of up to 0.67 of their width (dense SGBM, shipped and
+   sixteen held-out scenes, 156 single rocks).
 6. **Rock base.** Cores grow (geodesically, never across a depth jump) into neighbouring pixels higher than
    max(`low_threshold_m`, 1.5 sigma_z): the low rim of a rock below the core threshold belongs to the rock,
    which matters for its footprint. Holes in a rock mask (pixels without an estimate) are filled.
