@@ -12,6 +12,7 @@ rocks hang on a few of them, and these runs show how far they move with the nois
 
 Held-out scenes: the same figures on sixteen scenes rendered at bench time from seeds that none of the
 segmentation, sizing or stereo choices was made on (HELD_OUT_SCENES): what to expect on scenes nobody tuned for.
+(Two choices of `pipeline.silhouette` saw their figures: see its docstring.)
 
 Every footprint figure comes twice: over all matched rocks (`cloud`) and over those not flagged as cut by the
 image border or the edge of the right camera's view (`cloud_uncut`): a cut rock's size is a lower bound, and
@@ -21,7 +22,9 @@ Speed, side by side in one run (shared machines are noisy, so read the ratios): 
 (`five_point_size`, mask -> five matches -> size and centroid), the point-cloud sizing (`cloud_size`), and the
 dense route's share (the dense reconstruction of the pair divided by the number of rocks in it). Each is the
 median over the rocks of the best of 5 repeats; OpenCV limited to one thread; the 1-minute load average at the
-end is recorded to read the wall figures by.
+end is recorded to read the wall figures by. Per scene, the segmentation (`segment_rocks`) and the re-match
+under the rocks' top silhouettes that follows it (`pipeline.silhouette.refine_rock_tops`), best of 3 each, and
+their ratio.
 """
 from __future__ import annotations
 
@@ -63,10 +66,11 @@ def _speed(scenes) -> dict:
     from pipeline.five_point import five_point_size, search_range
     from pipeline.reconstruct import reconstruct
     from pipeline.segment import segment_rocks
+    from pipeline.silhouette import refine_rock_tops
     from pipeline.sizing import cloud_size
 
     cv2.setNumThreads(1)
-    five, cloud, dense_share = [], [], []
+    five, cloud, dense_share, segment_s, refine_s = [], [], [], [], []
     for dataset in scenes:
         started = time.perf_counter()
         rec = reconstruct(dataset)
@@ -75,6 +79,9 @@ def _speed(scenes) -> dict:
         if not segmentation.rocks:
             continue
         dense_share.append(dense_s / len(segmentation.rocks))
+        # what the re-match under the rocks' top silhouettes adds to the segmentation of a scene
+        segment_s.append(_best_of(3, lambda: segment_rocks(rec)))
+        refine_s.append(_best_of(3, lambda: refine_rock_tops(rec, segmentation)))
         search = search_range(rec)
         camera = rec.T_arm_from_camera[:3, 3]
         for rock in segmentation.rocks:
@@ -92,6 +99,9 @@ def _speed(scenes) -> dict:
         "dense_reconstruction_ms_per_rock_median": round(dense_ms, 1),
         "ratio_dense_to_five_point": round(dense_ms / five_ms, 1),
         "ratio_cloud_to_five_point": round(cloud_ms / five_ms, 2),
+        "segment_s_per_scene_median": round(float(np.median(segment_s)), 3),
+        "silhouette_refine_s_per_scene_median": round(float(np.median(refine_s)), 3),
+        "ratio_refine_to_segment": round(float(np.median(refine_s)) / float(np.median(segment_s)), 3),
         "opencv_threads": 1,
         "load_average_1min": round(os.getloadavg()[0], 2),
     }
