@@ -2,7 +2,8 @@
 
 Outputs in DIR/<name>/ (formats: reports/results.py and README.md):
   results.json     every target, scored (byte-identical for the same inputs, settings and code)
-  disparity.pfm    the disparity map of the reference image (NaN where there is no estimate)
+  disparity.pfm    the disparity map of the reference image (NaN where there is no estimate), with the rows
+                   under each rock's top silhouette matched again (pipeline.silhouette)
   cloud.ply        the coloured point cloud (arm frame; camera frame without [arm])
   rocks/<id>.ply   each rock's own points
   ranked_map.png   the ranked map (reports/ranked_map.py)
