@@ -86,6 +86,12 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    running median of the depth along the mask's outer contour (over 3, 5 or 7 contour pixels, each pixel's own
    ray kept): over those 245 rocks 7.1-7.7 % / 20.1-20.5 %, but exact disparity went from 3.9 % / 9.5 % to
    6.8-7.7 % / 13.0-21.2 % on the shipped scenes (depth is not smooth along a silhouette's pixel steps).
+   With the top rows re-matched (`pipeline.silhouette`), nor did taking the grazing point T only among the points
+   of the top K pixels of their mask column (the ray grazes the rock at its silhouette): K = 1, 2, 3 gave
+   5.9 / 17.2, 5.1 / 17.2 and 6.3 / 15.6 % over the shipped scenes and their three other noise draws (120 rocks,
+   against 6.4 / 18.3 %), 7.0 / 19.1, 7.2 / 19.1 and 7.3 / 19.2 % on the sixteen held-out scenes (against
+   7.3 / 19.2 %), and 4.2 % / 9.5 % against 3.9 % / 9.5 % on exact disparity (shipped, K = 2): nothing on the
+   held-out scenes, and no trend in K on the others.
    With the half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching
    lost the rows under each rock's top silhouette, where the grazing point lies. These figures are one draw
    of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.4-6.7 % /
