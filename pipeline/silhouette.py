@@ -52,7 +52,12 @@ gave 6.9 / 19.3 % over the 245 rocks: the snapped mask's top row is the rock's, 
 ground behind. Nor were the other edges worth re-matching (every mask pixel within 2 px of the bottom, or of
 the left and right ends of each row, with the mask's pixels in a 7 x 7 box as the window and the plane from the
 measured pixels farther in, after the top rows): over the 245 rocks 6.9 / 19.2 % and 8.8 / 22.8 % (signed
--4.4 %: the lateral ones narrow the footprint).
+-4.4 %: the lateral ones narrow the footprint). Nor more rows: 3, 4 or 6 from the top gave 7.4 / 18.7,
+8.0 / 19.6 and 7.8 / 21.8 % over the 245 rocks, although the disparity gets better in those rows too (rows
+3-6 from the top: SGBM -0.09..-0.15 px signed, 0.12-0.21 px median |error|; re-matched -0.01..-0.03 px,
+0.06-0.09 px; within 3 px of the mask's left or right end, where the re-match is one-sided, 0.25-0.35 px
+against 0.15-0.17 px). Not understood: the points of the rows beneath the top two may matter to the outline
+through the noise of their extremes more than through their bias.
 
 Only a matcher's disparity is refined (a Reconstruction with `measured`): an exact disparity (a rendered scene's
 truth) has nothing to gain.
