@@ -54,7 +54,7 @@ the left and right ends of each row, with the mask's pixels in a 7 x 7 box as th
 measured pixels farther in, after the top rows): over the 245 rocks 6.9 / 19.2 % and 8.8 / 22.8 % (signed
 -4.4 %: the lateral ones narrow the footprint). Nor more rows: 3, 4 or 6 from the top gave 7.4 / 18.7,
 8.0 / 19.6 and 7.8 / 21.8 % over the 245 rocks, although the disparity gets better in those rows too (rows
-3-6 from the top: SGBM -0.09..-0.15 px signed, 0.12-0.21 px median |error|; re-matched -0.01..-0.03 px,
+3-6 from the top: SGBM -0.09..-0.14 px signed, 0.12-0.21 px median |error|; re-matched -0.01..-0.03 px,
 0.06-0.09 px; within 3 px of the mask's left or right end, where the re-match is one-sided, 0.25-0.35 px
 against 0.15-0.17 px). Not understood: the points of the rows beneath the top two may matter to the outline
 through the noise of their extremes more than through their bias.
