@@ -59,9 +59,9 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    on the first eight held-out scenes of `make bench` (seeds 111-114, 211-214) it was worse than without
    (8.1-10.3 % / 19.4-23.9 % against 7.5 % / 20.1 %), and it was not kept then. It re-matched only the pixels
    SGBM had measured. `pipeline.silhouette` now re-matches the top two rows, the pixels the left-right check
-   rejected as well, with a window of two rows: shipped 4.9 % / 15.6 % / +0.7 %, sixteen held-out scenes 7.3 % /
-   19.2 % (its module docstring has the figures). The figures in the rest of this paragraph were measured before
-   it, on SGBM's disparity alone.
+   rejected as well, with a window of two rows and a ZNCC cost: shipped 5.3 % / 16.2 % / -1.1 %, sixteen
+   held-out scenes 7.6 % / 20.9 % (its module docstring has the figures). The figures in the rest of this
+   paragraph were measured before it, on SGBM's disparity alone.
    Also tried on dense SGBM and not kept, each scored on the shipped scenes, three other noise draws and sixteen
    held-out scenes: the top two rows' disparity replaced by that of the rows beneath (held constant:
    5.4 % / 15.0 % shipped but 11.0 % / 26.3 % and 6.4 % / 23.0 % on the two sets of eight held-out scenes;
@@ -86,12 +86,12 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    running median of the depth along the mask's outer contour (over 3, 5 or 7 contour pixels, each pixel's own
    ray kept): over those 245 rocks 7.1-7.7 % / 20.1-20.5 %, but exact disparity went from 3.9 % / 9.5 % to
    6.8-7.7 % / 13.0-21.2 % on the shipped scenes (depth is not smooth along a silhouette's pixel steps).
-   With the top rows re-matched (`pipeline.silhouette`), nor did taking the grazing point T only among the points
-   of the top K pixels of their mask column (the ray grazes the rock at its silhouette): K = 1, 2, 3 gave
-   5.9 / 17.2, 5.1 / 17.2 and 6.3 / 15.6 % over the shipped scenes and their three other noise draws (120 rocks,
-   against 6.4 / 18.3 %), 7.0 / 19.1, 7.2 / 19.1 and 7.3 / 19.2 % on the sixteen held-out scenes (against
-   7.3 / 19.2 %), and 4.2 % / 9.5 % against 3.9 % / 9.5 % on exact disparity (shipped, K = 2): nothing on the
-   held-out scenes, and no trend in K on the others.
+   With the top rows re-matched (`pipeline.silhouette`, its first SAD version), nor did taking the grazing point
+   T only among the points of the top K pixels of their mask column (the ray grazes the rock at its silhouette):
+   K = 1, 2, 3 gave 5.9 / 17.2, 5.1 / 17.2 and 6.3 / 15.6 % over the shipped scenes and their three other noise
+   draws (120 rocks, against 6.4 / 18.3 %), 7.0 / 19.1, 7.2 / 19.1 and 7.3 / 19.2 % on the sixteen held-out
+   scenes (against 7.3 / 19.2 %), and 4.2 % / 9.5 % against 3.9 % / 9.5 % on exact disparity (shipped, K = 2):
+   nothing on the held-out scenes, and no trend in K on the others.
    With the half-resolution near field of the earlier stereo the circle gave 9.4 % / 24.6 %: that matching
    lost the rows under each rock's top silhouette, where the grazing point lies. These figures are one draw
    of the renderer's sensor noise on 30 rocks: over three other draws the dense figures are 6.4-6.7 % /
