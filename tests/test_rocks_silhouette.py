@@ -141,3 +141,32 @@ def test_refining_a_ray_cast_scene_restores_the_top_rows_and_keeps_the_masks():
     assert np.median(np.abs(refined.disparity - rec.disparity)[fixed]) < 0.1
     assert np.array_equal(refined.disparity[~band], disparity[~band])  # nothing else is touched
     assert all((a.mask == b.mask).all() for a, b in zip(again.rocks, seg.rocks))
+
+
+def test_on_real_pairs_the_re_match_is_no_worse_than_sgbm_by_much():
+    """Middlebury 2014 (real pairs with ground truth): at the top edges of the objects `segment_rocks` finds,
+    the re-match is not better than SGBM, but it must not be much worse either. Measured ratios of the median
+    |error| (re-matched / SGBM, measured non-occluded pixels): 1.6, 0.72, 1.2, 1.0 (median 1.1); with the sum of
+    absolute differences the module first used: 3.3, 2.1, 1.5, 1.1 (median 1.8)."""
+    import cv2
+
+    from datasets import load, read_pfm
+    from pipeline.reconstruct import reconstruct
+    from pipeline.segment import segment_rocks
+
+    ratios = []
+    for name in ("Adirondack", "ArtL", "Motorcycle", "Teddy"):
+        scene = ROOT / "datasets" / "middlebury2014_Q" / name
+        dataset = load(scene)
+        rec = reconstruct(dataset)
+        truth = read_pfm(dataset.disparity_true)
+        known = cv2.imread(str(dataset.mask_nonoccluded), cv2.IMREAD_GRAYSCALE) == 255
+        before, after = [], []
+        for rock in segment_rocks(rec).rocks:
+            r, c, d = rematch_top_rows(rec.left, rec.right, rec.disparity, rec.measured, rock.mask, bbox=rock.bbox)
+            keep = np.isfinite(truth[r, c]) & known[r, c] & rec.measured[r, c]
+            before += list(np.abs(rec.disparity[r, c] - truth[r, c])[keep])
+            after += list(np.abs(d - truth[r, c])[keep])
+        assert len(after) > 300, name
+        ratios.append(np.median(after) / np.median(before))
+    assert np.median(ratios) < 1.3 and max(ratios) < 2.0, ratios
