@@ -46,6 +46,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MIN_ZNCC_SCORE = 0.8
+"""A ZNCC peak below this is not a match (here and in `pipeline.silhouette`)."""
+
 
 @dataclass
 class FivePoints:
@@ -118,7 +121,7 @@ def select_five_points(mask: np.ndarray) -> FivePoints:
 
 
 def match_along_epipolar(left_gray, right_gray, pixels, min_d: float, max_d: float, *, window: int = 9,
-                         min_score: float = 0.8, check_left_right: bool = True) -> np.ndarray:
+                         min_score: float = MIN_ZNCC_SCORE, check_left_right: bool = True) -> np.ndarray:
     """Disparity of each left pixel (N, 2) by ZNCC along its row of the rectified right image, sub-pixel.
 
     Disparity d means the match sits at u - d in the right image. NaN where there is no reliable match.
@@ -223,7 +226,7 @@ def _gray_patch(image: np.ndarray, v: int, r: int, u0: int, u1: int, blur_sigma:
     return patch[rows, cols]
 
 
-def five_point_size(mask: np.ndarray, rec, *, window: int = 9, min_score: float = 0.8,
+def five_point_size(mask: np.ndarray, rec, *, window: int = 9, min_score: float = MIN_ZNCC_SCORE,
                     inset_fraction=(0.2, 0.2, 0.4, 0.2), blur_sigma: float = 1.0,
                     rock_depth_fraction: float = 0.35,
                     disparity_search: tuple[float, float] | None = None,

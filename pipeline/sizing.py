@@ -59,8 +59,8 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    on the first eight held-out scenes of `make bench` (seeds 111-114, 211-214) it was worse than without
    (8.1-10.3 % / 19.4-23.9 % against 7.5 % / 20.1 %), and it was not kept then. It re-matched only the pixels
    SGBM had measured. `pipeline.silhouette` now re-matches the top two rows, the pixels the left-right check
-   rejected as well, with a window of two rows and a ZNCC cost: shipped 5.3 % / 16.2 % / -1.1 %, sixteen
-   held-out scenes 7.6 % / 20.9 % (its module docstring has the figures). The figures in the rest of this
+   rejected as well, with a window of two rows and a ZNCC cost: shipped 4.6 % / 16.3 % / 0.0 %, sixteen
+   held-out scenes 7.6 % / 21.3 % (its module docstring has the figures). The figures in the rest of this
    paragraph were measured before it, on SGBM's disparity alone.
    Also tried on dense SGBM and not kept, each scored on the shipped scenes, three other noise draws and sixteen
    held-out scenes: the top two rows' disparity replaced by that of the rows beneath (held constant:

@@ -85,10 +85,10 @@ def test_recall_on_the_dense_reconstruction_over_rocks_both_cameras_see(dense):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="not met on dense SGBM: measured footprint-area |error| median 5.3 %, "
-                                        "p90 16.2 %, signed -1.1 %, with the top rows under each rock's "
-                                        "silhouette re-matched (pipeline.silhouette; 6.2 % / 15.8 % without); "
-                                        "3.9 % / 9.5 % / -2.5 % on exact disparity")
+@pytest.mark.xfail(strict=True, reason="not met on dense SGBM: measured footprint-area |error| median 4.6 % "
+                                        "(met), p90 16.3 % (not met), signed 0.0 %, with the top rows under "
+                                        "each rock's silhouette re-matched (pipeline.silhouette; 6.2 % / 15.8 % "
+                                        "without); 3.9 % / 9.5 % / -2.5 % on exact disparity")
 def test_footprint_area_error_on_the_dense_reconstruction(dense):
     assert _cloud(dense)["area_abs_rel_error_median"] <= 0.05
     assert _cloud(dense)["area_abs_rel_error_p90"] <= 0.15

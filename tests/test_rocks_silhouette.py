@@ -143,11 +143,11 @@ def test_refining_a_ray_cast_scene_restores_the_top_rows_and_keeps_the_masks():
     assert all((a.mask == b.mask).all() for a, b in zip(again.rocks, seg.rocks))
 
 
-def test_on_real_pairs_the_re_match_is_no_worse_than_sgbm_by_much():
-    """Middlebury 2014 (real pairs with ground truth): at the top edges of the objects `segment_rocks` finds,
-    the re-match is not better than SGBM, but it must not be much worse either. Measured ratios of the median
-    |error| (re-matched / SGBM, measured non-occluded pixels): 1.6, 0.72, 1.2, 1.0 (median 1.1); with the sum of
-    absolute differences the module first used: 3.3, 2.1, 1.5, 1.1 (median 1.8)."""
+def test_on_real_pairs_the_re_match_is_mostly_better_than_sgbm():
+    """Middlebury 2014 (real pairs with ground truth), at the top edges of the objects `segment_rocks` finds:
+    ratios of the median |error| (re-matched / SGBM, measured non-occluded pixels) Adirondack, ArtL, Motorcycle,
+    Teddy: 1.27, 0.64, 0.84, 0.84. Without the ZNCC score floor 1.6, 0.72, 1.2, 1.0; with the sum of absolute
+    differences the module first used 3.3, 2.1, 1.5, 1.1. Both fail here."""
     import cv2
 
     from datasets import load, read_pfm
@@ -169,4 +169,4 @@ def test_on_real_pairs_the_re_match_is_no_worse_than_sgbm_by_much():
             after += list(np.abs(d - truth[r, c])[keep])
         assert len(after) > 300, name
         ratios.append(np.median(after) / np.median(before))
-    assert np.median(ratios) < 1.3 and max(ratios) < 2.0, ratios
+    assert np.median(ratios) < 1.0 and max(ratios) < 1.5, ratios
