@@ -52,34 +52,34 @@ worse.
 The rocks' dense footprint-area |error| (median / p90, signed median; `pipeline.sizing`), before -> after:
 shipped 6.2 / 15.8 % (+4.0 %) -> 4.6 / 16.3 % (0.0 %); three other draws of their sensor noise 6.4 / 15.4, 6.7 /
 17.1, 6.5 / 15.5 % -> 6.2 / 22.0, 6.3 / 17.9, 5.1 / 15.3 %; the sixteen held-out scenes 8.4 / 23.3 % -> 7.6 /
-21.3 % (`make bench`). Over all 245 rocks (my harness, the same scenes): 7.5 / 21.1 % (+3.5 %) -> 6.6 / 20.3 %
-(+0.2 %). Without the score floor: shipped 5.3 / 16.2 %, held-out 7.6 / 20.9 %, all 6.8 / 19.4 %; with a floor of
-0.9: 6.0 / 21.5 %, 6.9 / 19.8 %, 6.8 / 20.1 %. With the SAD cost and no floor: shipped 4.9 / 15.6 % (+0.7 %),
-held-out 7.3 / 19.2 %, all 6.7 / 18.8 % (-0.9 %). So the cost and the floor move these figures by about as much
-as one draw of the noise does. The floor is the five-point matcher's; both 0.8 and 0.9 had been measured on these
-figures when it was chosen. The p90 moves a lot from one draw to the next: 30 rocks give a p90 between their
-third and fourth worst. The figures in the rest of this paragraph were measured with SAD. Segmenting the refined
-reconstruction again instead (masks recomputed from the refined heights) gave 4.9 / 15.6 %, 6.4 / 18.6, 6.4 /
-19.2, 6.9 / 12.4 %, 7.2 / 17.3 and 7.3 / 19.1 %, all 245 rocks 6.7 / 18.4 %, but it costs a second segmentation
-(0.5-0.7 s per 1024 x 768 scene on 2 cores, against 0.19-0.20 s for the re-match and `remeasure_rocks`), and the
-images-to-map time of a scene has a 2 s target (`make bench`, topic `end_to_end`). The top two rows were chosen
-before any of these figures (the true disparity there alone takes the shipped figures to 4.1-4.4 % / 14.3-14.8 %,
-`pipeline.sizing`). The rest was not. Segmenting again after each, re-matching only the pixels SGBM had measured
-with a window of three rows (an earlier session's variant) gave 4.8 / 14.9 % shipped but 9.4 / 21.0 % and 7.5 /
-22.0 % on the held-out sets; with a window of two rows (for its smaller bias) 4.7 / 18.2 %, 8.7 / 17.4 % and
-7.0 / 18.8 %; then the pixels the left-right check had rejected were re-matched as well (the top row's grazing
-points, where it rejects them). Those choices saw the held-out figures, which are therefore less independent than
-their name says. Re-matching the rocks' regions before GrabCut snaps them to the image (which one pass of the
-segmentation could do) gave 6.9 / 19.3 % over the 245 rocks: the snapped mask's top row is the rock's, the
-region's is often the ground behind. Nor were the other edges worth re-matching (every mask pixel within 2 px of
-the bottom, or of the left and right ends of each row, with the mask's pixels in a 7 x 7 box as the window and
-the plane from the measured pixels farther in, after the top rows): over the 245 rocks 6.9 / 19.2 % and 8.8 /
-22.8 % (signed -4.4 %: the lateral ones narrow the footprint). Nor more rows: 3, 4 or 6 from the top gave 7.4 /
-18.7, 8.0 / 19.6 and 7.8 / 21.8 % over the 245 rocks, although the disparity gets better in those rows too (rows
-3-6 from the top: SGBM -0.09..-0.14 px signed, 0.12-0.21 px median |error|; re-matched -0.01..-0.03 px, 0.06-0.09
-px; within 3 px of the mask's left or right end, where the re-match is one-sided, 0.25-0.35 px against 0.15-0.17
-px). Not understood: the points of the rows beneath the top two may matter to the outline through the noise of
-their extremes more than through their bias.
+21.3 % (`make bench`). Over all 245 rocks (measured outside `make bench`, on the same scenes): 7.5 / 21.1 % (+3.5
+%) -> 6.6 / 20.3 % (+0.2 %). Without the score floor: shipped 5.3 / 16.2 %, held-out 7.6 / 20.9 %, all 6.8 / 19.4
+%; with a floor of 0.9: 6.0 / 21.5 %, 6.9 / 19.8 %, 6.8 / 20.1 %. With the SAD cost and no floor: shipped 4.9 /
+15.6 % (+0.7 %), held-out 7.3 / 19.2 %, all 6.7 / 18.8 % (-0.9 %). So the cost and the floor move these figures
+by about as much as one draw of the noise does. The floor is the five-point matcher's; both 0.8 and 0.9 had been
+measured on these figures when it was chosen. The p90 moves a lot from one draw to the next: 30 rocks give a p90
+between their third and fourth worst. The figures in the rest of this paragraph were measured with SAD.
+Segmenting the refined reconstruction again instead (masks recomputed from the refined heights) gave 4.9 / 15.6
+%, 6.4 / 18.6, 6.4 / 19.2, 6.9 / 12.4 %, 7.2 / 17.3 and 7.3 / 19.1 %, all 245 rocks 6.7 / 18.4 %, but it costs a
+second segmentation (0.5-0.7 s per 1024 x 768 scene on 2 cores, against 0.19-0.20 s for the re-match and
+`remeasure_rocks`), and the images-to-map time of a scene has a 2 s target (`make bench`, topic `end_to_end`).
+The top two rows were chosen before any of these figures (the true disparity there alone takes the shipped
+figures to 4.1-4.4 % / 14.3-14.8 %, `pipeline.sizing`). The rest was not. Segmenting again after each,
+re-matching only the pixels SGBM had measured with a window of three rows (an earlier session's variant) gave
+4.8 / 14.9 % shipped but 9.4 / 21.0 % and 7.5 / 22.0 % on the held-out sets; with a window of two rows (for its
+smaller bias) 4.7 / 18.2 %, 8.7 / 17.4 % and 7.0 / 18.8 %; then the pixels the left-right check had rejected were
+re-matched as well (the top row's grazing points, where it rejects them). Those choices saw the held-out figures,
+which are therefore less independent than their name says. Re-matching the rocks' regions before GrabCut snaps
+them to the image (which one pass of the segmentation could do) gave 6.9 / 19.3 % over the 245 rocks: the snapped
+mask's top row is the rock's, the region's is often the ground behind. Nor were the other edges worth re-matching
+(every mask pixel within 2 px of the bottom, or of the left and right ends of each row, with the mask's pixels in
+a 7 x 7 box as the window and the plane from the measured pixels farther in, after the top rows): over the 245
+rocks 6.9 / 19.2 % and 8.8 / 22.8 % (signed -4.4 %: the lateral ones narrow the footprint). Nor more rows: 3, 4
+or 6 from the top gave 7.4 / 18.7, 8.0 / 19.6 and 7.8 / 21.8 % over the 245 rocks, although the disparity gets
+better in those rows too (rows 3-6 from the top: SGBM -0.09..-0.14 px signed, 0.12-0.21 px median |error|;
+re-matched -0.01..-0.03 px, 0.06-0.09 px; within 3 px of the mask's left or right end, where the re-match is
+one-sided, 0.25-0.35 px against 0.15-0.17 px). Not understood: the points of the rows beneath the top two may
+matter to the outline through the noise of their extremes more than through their bias.
 
 Only a matcher's disparity is refined (a Reconstruction with `measured`): an exact disparity (a rendered scene's
 truth) has nothing to gain.
