@@ -37,17 +37,17 @@ the footprint: over the 245 rocks below, 7.7 % / 18.0 % without taking it again,
 Adirondack 0.15 -> 0.19 px, ArtL 0.25 -> 0.16, Motorcycle 0.19 -> 0.16, Teddy 0.19 -> 0.16. Without the score
 floor: 0.16 -> 0.26, 0.25 -> 0.18, 0.18 -> 0.21, 0.19 -> 0.19, no better than SGBM, whose own error at those
 edges is smaller than on the rendered rock tops. The peak correlation tells the good re-matches from the bad ones
-there: at a peak of 0.9 or more the re-match was as good as SGBM or better on all four pairs and on the rendered
-scenes; under 0.8 it was worse on Adirondack, Motorcycle and the held-out rendered scenes. The floor is the
-five-point matcher's value; 0.9 gave 0.16 / 0.15 / 0.15 / 0.16 px. The first version of this module used the sum
-of absolute colour differences (SAD) instead of ZNCC: it is better on the rendered scenes (0.17 / 0.13 / 0.13 px;
-footprints below), but much worse on the real pairs (0.13 -> 0.43, 0.25 -> 0.53, 0.19 -> 0.28, 0.19 -> 0.21 px).
-The renderer's two views differ only by independent sensor noise; real ones also differ in gain and offset, and
-ZNCC ignores those. Shifting the right image by 0.5 px up or down made the ZNCC figures worse by up to 0.18 px,
-but for Adirondack and Motorcycle at +0.5 px (0.03 and 0.01 px better): a rectification error of a fraction of a
-pixel may be part of it, which SGBM's aggregation smooths over and a two-row window does not. Wider windows (8 or
-11 columns either side) or three rows moved the real pairs' figures by at most 0.05 px and made the rendered ones
-worse.
+there: at a peak of 0.9 or more the re-match was better than SGBM, or within 0.01 px of it, on all four pairs and
+on the rendered scenes; under 0.8 it was worse on Adirondack, Motorcycle and the first eight held-out scenes. The
+floor is the five-point matcher's value; 0.9 gave 0.16 / 0.15 / 0.15 / 0.16 px. The first version of this module
+used the sum of absolute colour differences (SAD) instead of ZNCC: it is better on the rendered scenes (0.17 /
+0.13 / 0.13 px; footprints below), but much worse on the real pairs (0.13 -> 0.43, 0.25 -> 0.53, 0.19 -> 0.28,
+0.19 -> 0.21 px). The renderer's two views differ only by independent sensor noise; real ones also differ in gain
+and offset, and ZNCC ignores those. Shifting the right image by 0.5 px up or down made the ZNCC figures (no
+floor) worse by up to 0.18 px, but for Adirondack and Motorcycle at +0.5 px (0.03 and 0.01 px better): a
+rectification error of a fraction of a pixel may be part of it, which SGBM's aggregation smooths over and a
+two-row window does not. Wider windows (8 or 11 columns either side) or three rows moved the real pairs' figures
+by at most 0.05 px and made the rendered ones worse.
 
 The rocks' dense footprint-area |error| (median / p90, signed median; `pipeline.sizing`), before -> after:
 shipped 6.2 / 15.8 % (+4.0 %) -> 4.6 / 16.3 % (0.0 %); three other draws of their sensor noise 6.4 / 15.4, 6.7 /
@@ -78,7 +78,7 @@ rocks 6.9 / 19.2 % and 8.8 / 22.8 % (signed -4.4 %: the lateral ones narrow the 
 or 6 from the top gave 7.4 / 18.7, 8.0 / 19.6 and 7.8 / 21.8 % over the 245 rocks, although the disparity gets
 better in those rows too (rows 3-6 from the top: SGBM -0.09..-0.14 px signed, 0.12-0.21 px median |error|;
 re-matched -0.01..-0.03 px, 0.06-0.09 px; within 3 px of the mask's left or right end, where the re-match is
-one-sided, 0.25-0.35 px against 0.15-0.17 px). Not understood: the points of the rows beneath the top two may
+one-sided, SGBM 0.25-0.35 px, re-matched 0.15-0.17 px). Not understood: the points of the rows beneath the top two may
 matter to the outline through the noise of their extremes more than through their bias.
 
 Only a matcher's disparity is refined (a Reconstruction with `measured`): an exact disparity (a rendered scene's

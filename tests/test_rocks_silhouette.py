@@ -86,7 +86,8 @@ def test_an_exact_disparity_is_not_refined():
     rec = truth_reconstruction(load(scene))
     seg = segment_rocks(rec, disparity_noise_px=0.0, ignore_outside_right=False)
     assert rec.measured is None
-    assert refine_rock_tops(rec, seg) == (rec, seg)
+    refined, again = refine_rock_tops(rec, seg)
+    assert refined is rec and again is seg
 
 
 def test_on_a_rendered_scene_the_top_rows_get_closer_to_the_true_disparity():
