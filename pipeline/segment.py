@@ -73,7 +73,13 @@ The recipe (every choice is a keyword of `segment_rocks`):
    follows the texture). None of the three separates them. Nor does the footprint seen from above (the rock's
    points binned on the ground plane): the pair's has no notch where the two meet (deepest convexity defect 0,
    solidity 0.83), while single rocks reach defects of up to 0.67 of their width (dense SGBM, shipped and
-   sixteen held-out scenes, 156 single rocks).
+   sixteen held-out scenes, 156 single rocks). Two more cues, on the parts of at least 40 px that stand
+   0.5-2 cm above their saddle in the final masks (with the top rows re-matched, `pipeline.silhouette`; the same
+   scenes: 2 parts between two rocks, 26 within one). How far the part stands above a quadratic height field
+   fitted to the rest of its rock: -0.4 and +0.8 cm (median) for the pairs, -0.9 to +3.3 cm within single rocks.
+   Colour contrast: the median L* of the part against that of a 6 px band around it, over the band's spread:
+   0.56 and 0.29 for the pairs, 0.00-1.50 within single rocks (the rendered rocks are grey, a* and b* say
+   nothing either). Neither separates them.
 6. **Rock base.** Cores grow (geodesically, never across a depth jump) into neighbouring pixels higher than
    max(`low_threshold_m`, 1.5 sigma_z): the low rim of a rock below the core threshold belongs to the rock,
    which matters for its footprint. Holes in a rock mask (pixels without an estimate) are filled.
