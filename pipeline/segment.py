@@ -463,6 +463,22 @@ def _rock_pixels(mask: np.ndarray, points: np.ndarray, valid: np.ndarray, depth:
     return _main_cluster(inside, points, fx, depth) if main_cluster_only else inside
 
 
+def _measurable_pixels(rec: Reconstruction, points: np.ndarray, ignore_outside_right: bool):
+    """(depth, valid, unseen), each (H, W): the left camera's depth; the pixels with a finite point in front of
+    the camera, less the unseen ones; and `unseen`, the pixels whose match would lie outside the right image
+    (the band the right camera does not see; none unless `ignore_outside_right`)."""
+    depth = rec.points_camera[..., 2].astype(np.float64)
+    valid = np.isfinite(points).all(axis=2) & (depth > 0)
+    unseen = np.zeros(valid.shape, dtype=bool)
+    if ignore_outside_right and rec.right is not None and rec.disparity is not None \
+            and rec.disparity.shape == valid.shape:
+        # A left pixel whose match would fall left of the right image's first column cannot have been
+        # measured (only padded or extrapolated): not evidence of anything.
+        unseen = valid & ~match_inside_right(rec.disparity)
+        valid &= ~unseen
+    return depth, valid, unseen
+
+
 def remeasure_rocks(rec: Reconstruction, segmentation: Segmentation, *, ignore_outside_right: bool = True,
                     main_cluster_only: bool = True) -> Segmentation:
     """The same rocks with the same masks, their points taken again from `rec`: a reconstruction of the same
@@ -473,10 +489,7 @@ def remeasure_rocks(rec: Reconstruction, segmentation: Segmentation, *, ignore_o
         points_all = rec.points_arm().astype(np.float64)
     else:
         points_all = rec.points_camera.astype(np.float64)
-    depth = rec.points_camera[..., 2].astype(np.float64)
-    valid = np.isfinite(points_all).all(axis=2) & (depth > 0)
-    if ignore_outside_right and rec.right is not None and rec.disparity is not None:
-        valid &= match_inside_right(rec.disparity)
+    depth, valid, _ = _measurable_pixels(rec, points_all, ignore_outside_right)
     heights = None if segmentation.heights is None else segmentation.heights.copy()
     rocks = []
     for rock in segmentation.rocks:
@@ -693,17 +706,9 @@ def segment_rocks(
         points = rec.points_arm().astype(np.float64)
         up = np.array([0.0, 0.0, 1.0])
     h, w = points.shape[:2]
-    depth = rec.points_camera[..., 2].astype(np.float64)
-    valid = np.isfinite(points).all(axis=2) & (depth > 0)
-    unseen = np.zeros((h, w), dtype=bool)  # the band the right camera does not see (rocks there are cut)
-    if ignore_outside_right and rec.right is not None and rec.disparity is not None \
-            and rec.disparity.shape == (h, w):
-        # A left pixel whose match would fall left of the right image's first column cannot have been
-        # measured (only padded or extrapolated): not evidence of anything.
-        unseen = valid & ~match_inside_right(rec.disparity)
-        if unseen.any():
-            notes.append(f"{int(unseen.sum())} pixels whose match would lie outside the right image ignored")
-            valid &= ~unseen
+    depth, valid, unseen = _measurable_pixels(rec, points, ignore_outside_right)
+    if unseen.any():
+        notes.append(f"{int(unseen.sum())} pixels whose match would lie outside the right image ignored")
     if rec.baseline_m and rec.intrinsics.fx > 0:
         sigma_z = np.where(valid, depth, 0.0) ** 2 * disparity_noise_px / (rec.intrinsics.fx * rec.baseline_m)
     else:
