@@ -61,10 +61,11 @@ The recipe (every choice is a keyword of `segment_rocks`):
    Teddy 9, templeRing 2 and Navcam 0 are unchanged. A merge by the 2 cm prominence instead, the rule of the
    sweep, also rejoined that rock. But it merged bench-stereo-a rock 3 (2.3 cm high) into rock 1, which it
    touches: recall on the shipped scenes went from 30 to 29 of 33 (dense SGBM), in every noise draw.
-   Not solved: a small rock leaning on a bigger one. In rover-stereo-b rock 3 leans on rock 2, and the saddle
-   between them is only 0.6-0.9 cm under rock 3's top, on exact disparity too, so they stay one target. Three
-   more cues were measured on every part that stands 0.5-2 cm above its saddle (levels of 2.5 mm, dense SGBM,
-   the shipped and sixteen held-out scenes: 4 candidate parts between two rocks, 41 within one rock). The
+   A small rock leaning on a bigger one. In rover-stereo-b rock 3 leans on rock 2, and the saddle between them
+   is only 0.6-0.9 cm under rock 3's top, on exact disparity too (3 sigma_z there is 1.3 cm), so the sweep keeps
+   them one region. Height cues do not tell such a pair from one rock. Three cues were measured on every part
+   that stands 0.5-2 cm above its saddle (levels of 2.5 mm, dense SGBM, the shipped and sixteen held-out
+   scenes: 4 candidate parts between two rocks, 41 within one rock). The
    first was the concavity between planes fitted on either side of the parting line. The depth noise is as
    large as a 7 px patch, so single rocks came out as concave as the pair. The second was the depth of the
    saddle under the straight line between the two tops: 1.3 and 3.2 cm for the two pairs, up to 3.6 cm within
@@ -80,6 +81,29 @@ The recipe (every choice is a keyword of `segment_rocks`):
    Colour contrast: the median L* of the part against that of a 6 px band around it, over the band's spread:
    0.56 and 0.29 for the pairs, 0.00-1.50 within single rocks (the rendered rocks are grey, a* and b* say
    nothing either). Neither separates them.
+   What does is the outline in the image: two convex rocks that touch pinch it with two notches facing each
+   other. After GrabCut, `_split_at_notches` looks for the pair of the outline's convexity defects, each at
+   least max(3 px, 0.085 sqrt(area)) deep, that pinches most (neck = (depth1 + depth2) / (chord + depth1 +
+   depth2) >= 0.3), and cuts the mask along the chord between them if both parts hold at least `min_pixels`
+   and a tenth of the mask and both are convex (area over convex hull >= 0.93, counted in pixels); each part
+   then goes through the rest of the recipe as a rock of its own (`split_at_notches=False` turns this off).
+   Measured on the final masks before the thresholds were set (pairs of defects of at least 3 px that leave
+   two parts of a tenth; the shipped scenes, three other noise draws and sixteen held-out scenes, dense SGBM
+   and exact): the leaning pair has notches of 0.122-0.138 sqrt(area) and a neck of 0.45-0.57, and so has
+   held-out rover-b-314 rock 3 on exact disparity (two rocks of 263 and 243 px: 0.142, 0.47); every mask of a
+   single rock (412 masks) at most 0.057 and 0.18. The parts are convex: 0.95-0.97 for the pairs. The convexity
+   floor is what keeps the objects of the real scenes whole: their masks are ragged, and without it 51 of them
+   would be cut (targets: Karlsruhe 19 -> 27, Middlebury Adirondack 21 -> 29, ArtL 17 -> 26, Motorcycle 15 ->
+   21, Teddy 9 -> 12, templeRing 2 -> 4, the OpenCV chessboard 26 -> 41), with parts of 0.36-0.90.
+   With the floor nothing changes on the real scenes, nor on sixteen held-out scenes on dense SGBM, and on 300
+   random synthetic scenes of touching rocks (the set of the merge above) one more rock is the main part of a
+   target (403 of 562) and one fewer is held with another (24), no rock in two targets. On the shipped scenes
+   (dense SGBM) recall goes from 30 to 31 of 33 and the footprint-area |error| from 4.6 / 16.3 % to 4.2 /
+   14.5 % (median / p90): merged, rock 2 was +25..+31 % in every noise draw; over the three other draws 6.2 /
+   22.0, 6.3 / 17.9 and 5.1 / 15.3 % to 6.1 / 20.6, 5.9 / 15.1 and 4.4 / 14.3 %. Every threshold was set
+   between the values measured above (the convexity floor between the real scenes' 0.90 and the pairs' 0.95),
+   so neither the held-out nor the real scenes check these choices independently. The cut is the straight
+   chord, where the parting line curves: in the synthetic test, the small rock's piece holds 77 % of its pixels.
 6. **Rock base.** Cores grow (geodesically, never across a depth jump) into neighbouring pixels higher than
    max(`low_threshold_m`, 1.5 sigma_z): the low rim of a rock below the core threshold belongs to the rock,
    which matters for its footprint. Holes in a rock mask (pixels without an estimate) are filled.
@@ -670,6 +694,89 @@ def _split_by_height(region: np.ndarray, heights: np.ndarray, cut_right, cut_dow
     return [region]
 
 
+NOTCH_MIN_DEPTH_PX = 3.0
+"""A notch of the outline must be at least this deep: shallower ones are the pixel staircase of a convex edge."""
+NOTCH_MIN_RELATIVE_DEPTH = 0.085
+"""... and at least this fraction of the square root of the mask's area (its scale)."""
+NECK_MIN_RATIO = 0.3
+"""(depth1 + depth2) / (chord + depth1 + depth2): how far the two notches pinch the outline towards each other."""
+NOTCH_PART_MIN_FRACTION = 0.1
+"""Each part must hold at least this fraction of the mask (and `min_pixels`)."""
+NOTCH_PART_MIN_CONVEXITY = 0.93
+"""Each part must be convex: its area over its convex hull's (pixel centres' hull + half its perimeter)."""
+
+
+def _convexity(part: np.ndarray) -> float:
+    """A mask's area over that of its convex hull, counted in pixels (the hull of the pixel centres misses half a
+    pixel all round, hence half its perimeter added): 1 for a convex blob, less for a ragged or bent one."""
+    import cv2
+
+    contours, _ = cv2.findContours(part.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    hull = cv2.convexHull(max(contours, key=cv2.contourArea))
+    return float(part.sum()) / (cv2.contourArea(hull) + 0.5 * cv2.arcLength(hull, True) + 1.0)
+
+
+def _split_at_notches(mask: np.ndarray, min_pixels: int) -> list[np.ndarray]:
+    """Cut a mask in two where its outline pinches: two convex rocks touching in the image (step 5).
+
+    Among the outline's convexity defects (cv2.convexityDefects) at least max(NOTCH_MIN_DEPTH_PX,
+    NOTCH_MIN_RELATIVE_DEPTH x sqrt(area)) deep, the pair that pinches most (NECK_MIN_RATIO at least) is cut
+    along the straight chord between their deepest points, if that leaves two parts, each at least
+    `min_pixels` and NOTCH_PART_MIN_FRACTION of the mask and each convex (NOTCH_PART_MIN_CONVEXITY); the chord's
+    pixels go to the nearer part. Otherwise the mask comes back whole, as a list of one."""
+    import cv2
+    from scipy.ndimage import distance_transform_edt
+
+    whole = [mask]
+    area = int(mask.sum())
+    if area < 2 * min_pixels:
+        return whole
+    image = mask.astype(np.uint8)
+    contours, _ = cv2.findContours(image, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return whole
+    outline = max(contours, key=cv2.contourArea)
+    if len(outline) < 8:
+        return whole
+    try:
+        defects = cv2.convexityDefects(outline, cv2.convexHull(outline, returnPoints=False))
+    except cv2.error:  # a self-touching outline (one pixel wide somewhere) has no monotonous hull
+        return whole
+    if defects is None:
+        return whole
+    defects = defects.reshape(-1, 4)
+    depth = defects[:, 3] / 256.0  # cv2 gives the depth in fixed point, 8 fractional bits
+    deep = depth >= max(NOTCH_MIN_DEPTH_PX, NOTCH_MIN_RELATIVE_DEPTH * np.sqrt(area))
+    points, depth = outline[defects[deep, 2], 0], depth[deep]
+    best = None
+    for i in range(len(points)):
+        for j in range(i + 1, len(points)):
+            chord = float(np.hypot(*(points[i] - points[j]).astype(float)))
+            neck = (depth[i] + depth[j]) / (chord + depth[i] + depth[j])
+            if neck < NECK_MIN_RATIO or (best is not None and neck <= best[0]):
+                continue
+            cut = image.copy()
+            cv2.line(cut, tuple(int(x) for x in points[i]), tuple(int(x) for x in points[j]), 0, 1)
+            count, parts = cv2.connectedComponents(cut, connectivity=4)
+            if count < 3:
+                continue
+            sizes = np.bincount(parts.ravel())[1:]
+            two = np.argsort(-sizes)[:2] + 1
+            if sizes[two[1] - 1] < max(min_pixels, NOTCH_PART_MIN_FRACTION * area):
+                continue
+            if min(_convexity(parts == k) for k in two) < NOTCH_PART_MIN_CONVEXITY:
+                continue
+            best = (neck, parts, two)
+    if best is None:
+        return whole
+    _, parts, two = best
+    seeds = np.zeros(mask.shape, dtype=np.int32)
+    seeds[parts == two[0]], seeds[parts == two[1]] = 1, 2
+    _, (ni, nj) = distance_transform_edt(seeds == 0, return_indices=True)
+    nearest = np.where(mask, seeds[ni, nj], 0)
+    return [nearest == 1, nearest == 2]
+
+
 def segment_rocks(
     rec: Reconstruction,
     *,
@@ -692,6 +799,7 @@ def segment_rocks(
     grow_px: int = 25,
     ignore_outside_right: bool = True,
     refine_with_image: bool = True,
+    split_at_notches: bool = True,
     main_cluster_only: bool = True,
     seed: int = 0,
 ) -> Segmentation:
@@ -754,7 +862,7 @@ def segment_rocks(
         cut_down = ~(dz_down <= np.minimum(jump[:-1, :], jump[1:, :]))
 
     import cv2
-    from scipy.ndimage import binary_fill_holes, find_objects
+    from scipy.ndimage import binary_fill_holes, distance_transform_edt, find_objects
 
     count, cores = _components(strong, cut_right, cut_down)
     split_regions: list[range] = []  # the labels of the rocks each split region was cut into
@@ -796,7 +904,7 @@ def segment_rocks(
 
     rocks: list[RockSegment] = []
     footprint = None  # built on first use (the free-space test reads the whole depth map once)
-    dropped_small = dropped_unmeasured = 0
+    dropped_small = dropped_unmeasured = notch_splits = 0
     first_pixel = []
     # Pixels without an estimate belong to no region, so the hole filling and GrabCut of two neighbouring rocks
     # could both take one: the first rock (in label order) keeps it.
@@ -825,51 +933,68 @@ def segment_rocks(
             on_ground = used[window] & ~weak[window]
             mask = _refine_with_image(mask, rec.left[window],
                                       ((local_labels == 0) | own) & ~on_ground & ~claimed[window], ring=_REFINE_RING)
-        pixel_count = int(mask.sum())
-        if pixel_count < min_pixels:  # too small whatever its 3-D cluster: skip the clustering
-            dropped_small += 1
-            continue
-        inside = _rock_pixels(mask, points[window], valid[window], depth[window], rec.intrinsics.fx,
-                              main_cluster_only)
-        rock_points = points[window][inside]
-        if len(rock_points) < 3:
-            dropped_small += 1
-            continue
-        rock_measured = rec.measured[window][inside] if rec.measured is not None else None
-        if rock_measured is not None and rock_measured.mean() < min_measured_fraction:
-            dropped_unmeasured += 1
-            continue
-        extent = np.ptp(ground.in_plane(rock_points), axis=0).max()
-        if min_size_m > 0:
-            if footprint is None:
-                footprint = _footprint_sizer(rec, ground, camera_frame)
-            if footprint(rock_points, rock_measured, depth[window][mask]) < min_size_m:
+        pieces = _split_at_notches(mask, min_pixels) if split_at_notches else [mask]
+        if len(pieces) > 1:
+            # the region before GrabCut (for the stereo-view test below) goes to the nearer piece
+            index = np.zeros(mask.shape, dtype=np.int32)
+            for n, piece in enumerate(pieces, start=1):
+                index[piece] = n
+            _, (ni, nj) = distance_transform_edt(index == 0, return_indices=True)
+            nearest = index[ni, nj]
+        kept_pieces = 0
+        for n, piece in enumerate(pieces, start=1):
+            region = (own | mask) if len(pieces) == 1 else (own | mask) & (nearest == n)
+            pixel_count = int(piece.sum())
+            if pixel_count < min_pixels:  # too small whatever its 3-D cluster: skip the clustering
                 dropped_small += 1
                 continue
-        rock_heights = heights[window][inside]
-        rock_height = float(np.nanmax(rock_heights)) if np.isfinite(rock_heights).any() else 0.0
-        if rock_height < min_height_ratio * extent:
-            dropped_swells += 1
-            continue
-        touches = bool((wy0 == 0 and mask[0].any()) or (wy1 == h and mask[-1].any())
-                       or (wx0 == 0 and mask[:, 0].any()) or (wx1 == w and mask[:, -1].any()))
-        # Judged on the region before GrabCut, which may stop the edge a few pixels short of the band: the region
-        # grew up to the last pixel with an estimate, so it is cut where it borders the band (1 px).
-        cut_by_view = bool(
-            (cv2.dilate((own | mask).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & unseen[window]).any())
-        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))  # after GrabCut
-        full = np.zeros((h, w), dtype=bool)
-        full[window] = mask
-        rocks.append(RockSegment(
-            id=0, mask=full, points_arm=rock_points,
-            colors=rec.left[window][inside].astype(np.float64) / 255.0,
-            touches_border=touches or cut_by_view, cut_by_stereo_view=cut_by_view, pixel_count=pixel_count,
-            height_m=rock_height,
-            bbox=(wy0 + int(rows[0]), wy0 + int(rows[-1]) + 1, wx0 + int(cols[0]), wx0 + int(cols[-1]) + 1),
-            measured=rock_measured,
-        ))
-        first_pixel.append((wy0 + int(rows[0])) * w + wx0 + int(np.argmax(mask[rows[0]])))
-        claimed[window] |= mask
+            inside = _rock_pixels(piece, points[window], valid[window], depth[window], rec.intrinsics.fx,
+                                  main_cluster_only)
+            rock_points = points[window][inside]
+            if len(rock_points) < 3:
+                dropped_small += 1
+                continue
+            rock_measured = rec.measured[window][inside] if rec.measured is not None else None
+            if rock_measured is not None and rock_measured.mean() < min_measured_fraction:
+                dropped_unmeasured += 1
+                continue
+            extent = np.ptp(ground.in_plane(rock_points), axis=0).max()
+            if min_size_m > 0:
+                if footprint is None:
+                    footprint = _footprint_sizer(rec, ground, camera_frame)
+                if footprint(rock_points, rock_measured, depth[window][piece]) < min_size_m:
+                    dropped_small += 1
+                    continue
+            rock_heights = heights[window][inside]
+            rock_height = float(np.nanmax(rock_heights)) if np.isfinite(rock_heights).any() else 0.0
+            if rock_height < min_height_ratio * extent:
+                dropped_swells += 1
+                continue
+            touches = bool((wy0 == 0 and piece[0].any()) or (wy1 == h and piece[-1].any())
+                           or (wx0 == 0 and piece[:, 0].any()) or (wx1 == w and piece[:, -1].any()))
+            # Judged on the region before GrabCut, which may stop the edge a few pixels short of the band: the region
+            # grew up to the last pixel with an estimate, so it is cut where it borders the band (1 px).
+            cut_by_view = bool(
+                (cv2.dilate(region.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & unseen[window]).any())
+            rows, cols = np.flatnonzero(piece.any(axis=1)), np.flatnonzero(piece.any(axis=0))  # after GrabCut
+            full = np.zeros((h, w), dtype=bool)
+            full[window] = piece
+            rocks.append(RockSegment(
+                id=0, mask=full, points_arm=rock_points,
+                colors=rec.left[window][inside].astype(np.float64) / 255.0,
+                touches_border=touches or cut_by_view, cut_by_stereo_view=cut_by_view, pixel_count=pixel_count,
+                height_m=rock_height,
+                bbox=(wy0 + int(rows[0]), wy0 + int(rows[-1]) + 1, wx0 + int(cols[0]), wx0 + int(cols[-1]) + 1),
+                measured=rock_measured,
+            ))
+            first_pixel.append((wy0 + int(rows[0])) * w + wx0 + int(np.argmax(piece[rows[0]])))
+            claimed[window] |= piece
+            kept_pieces += 1
+        if len(pieces) > 1 and kept_pieces > 1:
+            notch_splits += 1
+    if notch_splits:
+        notes.append(f"touching rocks: {notch_splits} rock mask(s) cut in two where the outline pinches (two notches "
+                     "facing each other, two convex parts)")
     if dropped_small:
         notes.append(f"{dropped_small} tiny above-ground clusters dropped (< {min_pixels} px or < "
                      f"{100 * min_size_m:.0f} cm across)")

@@ -69,9 +69,8 @@ def test_precision_on_the_dense_reconstruction(dense):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="not met on dense SGBM over every rock the left camera sees: measured "
-                                        "recall 90.9 % (30 of 33): bench-stereo-a rocks 2 and 4 lie (mostly) "
-                                        "outside the right image's view, so stereo cannot measure them; "
-                                        "rover-stereo-b rock 3 leans on rock 2 and is merged with it")
+                                        "recall 93.9 % (31 of 33): bench-stereo-a rocks 2 and 4 lie (mostly) "
+                                        "outside the right image's view, so stereo cannot measure them")
 def test_recall_on_the_dense_reconstruction(dense):
     assert dense["recall"] >= 0.95, dense["scenes"]
 
@@ -79,17 +78,16 @@ def test_recall_on_the_dense_reconstruction(dense):
 @pytest.mark.slow
 def test_recall_on_the_dense_reconstruction_over_rocks_both_cameras_see(dense):
     """The same bound over the rocks with >= 400 left pixels whose true match lies inside the right image (a
-    rock only the left camera sees has no disparity to measure); measured 96.8 % (30 of 31)."""
+    rock only the left camera sees has no disparity to measure); measured 100 % (31 of 31)."""
     assert dense["recall_stereo"] >= 0.95, dense["scenes"]
     assert all(s["found_stereo"] <= s["truth_rocks_stereo"] <= s["truth_rocks"] for s in dense["scenes"])
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="not met on dense SGBM: measured footprint-area |error| median 4.6 % "
-                                        "(met), p90 16.3 % (not met), signed 0.0 %, with the top rows under "
-                                        "each rock's silhouette re-matched (pipeline.silhouette; 6.2 % / 15.8 % "
-                                        "without); 3.9 % / 9.5 % / -2.5 % on exact disparity")
 def test_footprint_area_error_on_the_dense_reconstruction(dense):
+    """Measured: median 4.2 %, p90 14.5 %, signed -0.2 % (3.5 % / 9.3 % / -2.4 % on exact disparity). Met on the
+    shipped images only: three other draws of their sensor noise give 6.1 / 20.6 %, 5.9 / 15.1 % and 4.4 / 14.3 %,
+    and the p90 of these 31 rocks lies between their third and fourth worst."""
     assert _cloud(dense)["area_abs_rel_error_median"] <= 0.05
     assert _cloud(dense)["area_abs_rel_error_p90"] <= 0.15
 

@@ -364,14 +364,20 @@ def test_a_low_rock_in_depth_noise_is_one_target():
 def test_a_split_that_the_noise_merge_undoes_is_not_reported():
     """Two touching domes 8.4 cm high, whose saddle lies more than the sweep's 2 cm under their tops, are split
     by the height sweep. With 0.4 px of disparity noise assumed, 3 sigma_z is more than that depth: the merge joins
-    them again, and then no note may say that the region was split."""
+    them again, and then no note may say that the region was split by height. (Their outline still pinches where
+    they meet, and the cut at its notches then makes them two rocks again, with its own note.)"""
     scene = Scene(rocks=[Ellipsoid((-0.055, 1.0), (0.08, 0.08, 0.12)), Ellipsoid((0.055, 1.0), (0.08, 0.08, 0.12))],
                   width=640, height=480, focal_px=600.0)
-    rec, _, _ = build(scene)
-    split = segment_rocks(rec, disparity_noise_px=0.4, noise_merge_sigmas=0)
+    rec, _, labels = build(scene)
+    split = segment_rocks(rec, disparity_noise_px=0.4, noise_merge_sigmas=0, split_at_notches=False)
     assert len(split.rocks) == 2 and any("split into 2 rocks" in note for note in split.notes)
-    merged = segment_rocks(rec, disparity_noise_px=0.4)
+    merged = segment_rocks(rec, disparity_noise_px=0.4, split_at_notches=False)
     assert len(merged.rocks) == 1 and not any("touching rocks" in note for note in merged.notes)
+    cut = segment_rocks(rec, disparity_noise_px=0.4)
+    assert sorted(best_label(r.mask, labels) for r in cut.rocks) == [1, 2]
+    assert [note for note in cut.notes if "touching rocks" in note] == [
+        "touching rocks: 1 rock mask(s) cut in two where the outline pinches (two notches facing each other, two "
+        "convex parts)"]
 
 
 def test_remeasuring_keeps_the_masks_and_takes_the_points_from_the_new_disparity():
@@ -401,3 +407,55 @@ def test_remeasuring_keeps_the_masks_and_takes_the_points_from_the_new_disparity
     assert len(new) == len(seg.rocks[1].points_arm) - 1
     for a, b in ((again.rocks[0], seg.rocks[0]), (again.rocks[2], seg.rocks[2])):  # the others did not move
         assert np.allclose(a.points_arm, b.points_arm)
+
+
+def _disc(shape, centre, radius):
+    rows, cols = np.mgrid[:shape[0], :shape[1]]
+    return (rows - centre[0]) ** 2 + (cols - centre[1]) ** 2 <= radius**2
+
+
+def test_a_mask_pinched_by_two_notches_is_cut_into_its_two_convex_parts():
+    from pipeline.segment import _split_at_notches
+
+    big, small = _disc((80, 100), (40, 35), 24), _disc((80, 100), (46, 70), 14)
+    pieces = _split_at_notches(big | small, min_pixels=40)
+    assert len(pieces) == 2
+    assert not (pieces[0] & pieces[1]).any() and np.array_equal(pieces[0] | pieces[1], big | small)
+    small_piece = min(pieces, key=lambda p: p.sum())
+    assert iou(small_piece, small & ~big) > 0.8 and (small_piece & big).sum() < 0.1 * small_piece.sum()
+
+
+def test_convex_bitten_ragged_or_tiny_masks_are_not_cut():
+    from pipeline.segment import _split_at_notches
+
+    shape = (80, 100)
+    rows, cols = np.mgrid[:shape[0], :shape[1]]
+    ellipse = ((rows - 40) / 22.0) ** 2 + ((cols - 50) / 35.0) ** 2 <= 1
+    bitten = ellipse & ~_disc(shape, (18, 50), 10)  # one notch: nothing faces it
+    cross = (np.abs(rows - 40) < 8) & (np.abs(cols - 50) < 30) | (np.abs(cols - 50) < 8) & (np.abs(rows - 40) < 30)
+    # the pinched pair of the test above with ragged (non-convex) outlines: torn fragments, not two rocks
+    teeth = (cols // 3) % 2 == 0
+    ragged = (_disc(shape, (40, 35), 24) & ~(teeth & (rows < 24))) | _disc(shape, (46, 70), 14) & ~(teeth & (rows > 52))
+    for mask in (ellipse, bitten, cross, ragged, _disc(shape, (40, 50), 4) | _disc(shape, (40, 58), 4)):
+        (piece,) = _split_at_notches(mask, min_pixels=40)
+        assert piece is mask
+
+
+def test_a_small_rock_leaning_on_a_big_one_is_cut_off_at_the_notches_of_their_outline():
+    """The small rock leans on the big one's flank: the saddle between them lies less than the 2 cm prominence
+    under its top, so the height sweep keeps them as one region; their outline in the image pinches where they
+    meet (as rover-stereo-b rocks 2 and 3 of the shipped rendered scenes). The cut is the straight chord between
+    the notches, where the rocks' true parting line curves: measured, the small rock's piece holds 77 % of its
+    pixels and nothing else, the big one's piece 3 % of small-rock pixels."""
+    scene = Scene(rocks=[Ellipsoid((0.0, 1.12), (0.13, 0.11, 0.10), yaw_deg=10, sink=0.3),
+                         Ellipsoid((0.09, 1.02), (0.05, 0.045, 0.05), sink=0.2)], width=640, height=480, focal_px=600.0)
+    for noise in (0.0, 0.1):
+        rec, _, labels = build(scene, disparity_noise_px=noise, seed=1)
+        whole = segment_rocks(rec, disparity_noise_px=noise, split_at_notches=False)
+        assert len(whole.rocks) == 1
+        seg = segment_rocks(rec, disparity_noise_px=noise)
+        assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 2]
+        for rock in seg.rocks:
+            k = best_label(rock.mask, labels)
+            assert (labels[rock.mask] == k).mean() > 0.9 and (rock.mask & (labels == k)).sum() > 0.7 * (labels == k).sum()
+        assert any("cut in two where the outline pinches" in note for note in seg.notes)
