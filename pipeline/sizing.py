@@ -60,7 +60,9 @@ for the centroid (step 1) and for the footprint (step 2), each in the way that m
    (8.1-10.3 % / 19.4-23.9 % against 7.5 % / 20.1 %), and it was not kept then. It re-matched only the pixels
    SGBM had measured. `pipeline.silhouette` now re-matches the top two rows, the pixels the left-right check
    rejected as well, with a window of two rows and a ZNCC cost: shipped 4.6 % / 16.3 % / 0.0 %, sixteen
-   held-out scenes 7.6 % / 21.3 % (its module docstring has the figures). The figures in the rest of this
+   held-out scenes 7.6 % / 21.3 % (its module docstring has the figures); since the notch cut of
+   `pipeline.segment` (step 5) parts rover-stereo-b's leaning pair, shipped 4.2 % / 14.5 % / -0.2 % (the
+   held-out figures did not move). The figures in the rest of this
    paragraph were measured before it, on SGBM's disparity alone.
    Also tried on dense SGBM and not kept, each scored on the shipped scenes, three other noise draws and sixteen
    held-out scenes: the top two rows' disparity replaced by that of the rows beneath (held constant:
