@@ -5,8 +5,9 @@ reach circle; the six orientation sectors of Figure 7 (very good within +-15 deg
 soso, very soso, bad, very bad in 15-degree steps out to +-90 deg, in the paper's colours); the MSL rigid
 workspace (an upright cylinder seen from above: a circle); and each rock as a circle whose diameter is the
 rock's equal-area diameter (sqrt(4 size / pi), true scale, never drawn under 2 % of the view so small rocks
-stay visible), filled with its science value's colour from Table 2's bins, labelled with rank and TIndex.
-The touchable ones (TIndex above the threshold) get a ring.
+stay visible), filled with its science value's colour from Table 2's bins, labelled with rank and TIndex
+(a label that would cover a better-ranked one moves to a free place around its circle). The touchable ones
+(TIndex above the threshold) get a ring.
 
 Input is the results.json dict (reports/results.py), so a map can be redrawn from a finished run.
 """
@@ -112,6 +113,7 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
     ax.text(-0.88 * extent, -0.12 * extent, "+Y: rover heading", fontsize=8, va="top")
     colours = sv_colors()
     min_diameter = MIN_DIAMETER_FRACTION * 2 * extent
+    labels = []
     for target in sorted(targets, key=lambda t: -t["size_cm2"]):  # big ones first, small ones drawn on top
         x, y = 100.0 * target["centroid_arm_m"][0], 100.0 * target["centroid_arm_m"][1]
         radius = max(equal_area_diameter_cm(target["size_cm2"]), min_diameter) / 2
@@ -122,11 +124,12 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
                                 linewidth=2.2, zorder=6, gid=f"touchable-{target['id']}"))
         text = f"#{target['rank']}  {target['tindex']:.1f}%"
         leading = target["rank"] <= LEADING_RANKS  # crowded scenes: the leaders' labels stand out
-        ax.text(x + radius * 1.5 + 0.01 * extent, y + radius * 0.3, text, fontsize=8 if leading else 6,
-                zorder=8 if leading else 7, gid=f"label-{target['id']}", color="k" if leading else "0.25",
-                fontweight="bold" if target["touchable"] else "normal",
-                bbox=dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.7) if leading
-                else None)
+        label = ax.text(x + radius * 1.5 + 0.01 * extent, y + radius * 0.3, text, fontsize=8 if leading else 6,
+                        zorder=8 if leading else 7, gid=f"label-{target['id']}", color="k" if leading else "0.25",
+                        fontweight="bold" if target["touchable"] else "normal",
+                        bbox=dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.7)
+                        if leading else None)
+        labels.append((target["rank"], x, y, radius + 0.01 * extent, label))
 
     ax.set_xlim(-extent, extent)
     ax.set_ylim(-0.35 * extent, extent)
@@ -158,7 +161,42 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
                   **legends)
     ax.text(0.0, -0.3 * extent, "circle diameter: equal-area diameter of the rock, true scale", fontsize=7,
             ha="center", color="0.3")
+    _separate_labels(fig, ax, labels, extent)
     return fig
+
+
+def _separate_labels(fig, ax, labels, extent: float) -> None:
+    """Move a label that would cover a better-ranked one to the first free place around its circle (right,
+    left, below, above, then further out), so that neighbouring rocks (a small one leaning on a big one) keep
+    both labels readable. Needs the final layout, so the figure is laid out once here (without rendering),
+    only when two labels start near enough to meet: a label is about 0.16 x `extent` wide and 0.04 high."""
+    anchors = np.array([label.get_position() for *_, label in labels], dtype=float).reshape(-1, 2)
+    apart = np.abs(anchors[:, None, :] - anchors[None, :, :])
+    near = (apart[..., 0] < 0.25 * extent) & (apart[..., 1] < 0.06 * extent)
+    if not near[~np.eye(len(anchors), dtype=bool)].any():
+        return
+    fig.draw_without_rendering()
+    to_data = ax.transData.inverted()
+    placed = []
+    for _, x, y, clearance, label in sorted(labels, key=lambda item: item[0]):
+        box = label.get_window_extent()
+        if any(box.overlaps(other) for other in placed):
+            width, height = box.width, box.height
+            cx, cy = ax.transData.transform((x, y))
+            gap = ax.transData.transform((x + clearance, y))[0] - cx
+            for step in (1.0, 2.0, 3.0):
+                spots = [(cx + gap * step, cy - height / 2), (cx - gap * step - width, cy - height / 2),
+                         (cx - width / 2, cy - gap * step - height), (cx - width / 2, cy + gap * step)]
+                free = [spot for spot in spots
+                        if not any(type(box).from_bounds(*spot, width, height).overlaps(other) for other in placed)]
+                if free:
+                    # a text's position is its anchor (left, baseline): shift it by what moves its box there
+                    dx, dy = free[0][0] - box.x0, free[0][1] - box.y0
+                    anchor = ax.transData.transform(label.get_position())
+                    label.set_position(to_data.transform((anchor[0] + dx, anchor[1] + dy)))
+                    box = label.get_window_extent()
+                    break
+        placed.append(box)
 
 
 def save_ranked_map(results: Mapping, destination, dpi: int = 110) -> None:

@@ -66,6 +66,25 @@ def test_touchable_ones_are_ringed_and_every_target_is_labelled_with_rank_and_ti
     plt.close(fig)
 
 
+def test_labels_of_neighbouring_rocks_do_not_cover_each_other():
+    """A small rock beside a big one (as a leaning rock cut off the one it leans on): both labels stay readable,
+    and the better-ranked one keeps its place right of its circle."""
+    results = table1_results()
+    results["targets"] = [dict(results["targets"][6]), dict(results["targets"][3])]  # ranks 1 and 2
+    big, small = results["targets"]
+    big["centroid_arm_m"], small["centroid_arm_m"] = [0.0, 1.5, 0.0], [0.04, 1.49, 0.0]
+    small["size_cm2"] = 30.0
+    fig = draw_ranked_map(results)
+    fig.draw_without_rendering()
+    boxes = {a.get_gid(): a.get_window_extent() for a in artists_with_gid(fig, "label-")}
+    assert not boxes[f"label-{big['id']}"].overlaps(boxes[f"label-{small['id']}"])
+    ax = fig.axes[0]
+    big_circle = next(a for a in artists_with_gid(fig, f"target-{big['id']}"))
+    right_edge = ax.transData.transform((big_circle.center[0] + big_circle.radius, big_circle.center[1]))[0]
+    assert boxes[f"label-{big['id']}"].x0 > right_edge
+    plt.close(fig)
+
+
 def test_sectors_reach_workspace_and_legend():
     fig = draw_ranked_map(table1_results())
     sectors = artists_with_gid(fig, "sector-")
