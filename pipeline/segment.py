@@ -323,6 +323,14 @@ MAX_GROUND_CELLS = 250_000
 sees to the horizon would not fit in memory."""
 
 
+def _from_nearest(values: np.ndarray, missing: np.ndarray) -> np.ndarray:
+    """`values` with every `missing` element replaced by that of the nearest element that is not missing."""
+    from scipy.ndimage import distance_transform_edt
+
+    _, nearest = distance_transform_edt(missing, return_indices=True)
+    return values[tuple(nearest)]
+
+
 def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, degree: int, trim_m: float,
                 grid_cell_m: float, seed: int, notes: list[str], max_tilt_deg: float = 30.0,
                 ground_quantile: float = 0.5) -> GroundModel:
@@ -405,10 +413,7 @@ def _fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, d
                 grid = np.where(filled, medians, 0.0).reshape(shape)
                 missing = ~filled.reshape(shape)
                 if missing.any():
-                    from scipy.ndimage import distance_transform_edt
-
-                    _, (gi, gj) = distance_transform_edt(missing, return_indices=True)
-                    grid = grid[gi, gj]
+                    grid = _from_nearest(grid, missing)
                 model.grid = grid
         residual = r - (polynomial + model._grid(ab))
         spread = 1.4826 * np.median(np.abs(residual[keep]))
@@ -682,10 +687,7 @@ def _split_by_height(region: np.ndarray, heights: np.ndarray, cut_right, cut_dow
                 labels[part] = k
             # every other pixel of the region goes to its nearest seed (a fast stand-in for geodesic growth
             # within one connected region)
-            from scipy.ndimage import distance_transform_edt
-
-            _, (ni, nj) = distance_transform_edt(labels == 0, return_indices=True)
-            labels = np.where(region, labels[ni, nj], 0)
+            labels = np.where(region, _from_nearest(labels, labels == 0), 0)
             pieces = []
             for k in range(1, len(seeds) + 1):
                 pieces += _split_by_height(labels == k, heights, cut_right, cut_down, level, min_pixels,
@@ -725,7 +727,6 @@ def _split_at_notches(mask: np.ndarray, min_pixels: int) -> list[np.ndarray]:
     `min_pixels` and NOTCH_PART_MIN_FRACTION of the mask and each convex (NOTCH_PART_MIN_CONVEXITY); the chord's
     pixels go to the nearer part. Otherwise the mask comes back whole, as a list of one."""
     import cv2
-    from scipy.ndimage import distance_transform_edt
 
     whole = [mask]
     area = int(mask.sum())
@@ -772,8 +773,7 @@ def _split_at_notches(mask: np.ndarray, min_pixels: int) -> list[np.ndarray]:
     _, parts, two = best
     seeds = np.zeros(mask.shape, dtype=np.int32)
     seeds[parts == two[0]], seeds[parts == two[1]] = 1, 2
-    _, (ni, nj) = distance_transform_edt(seeds == 0, return_indices=True)
-    nearest = np.where(mask, seeds[ni, nj], 0)
+    nearest = np.where(mask, _from_nearest(seeds, seeds == 0), 0)
     return [nearest == 1, nearest == 2]
 
 
@@ -862,7 +862,7 @@ def segment_rocks(
         cut_down = ~(dz_down <= np.minimum(jump[:-1, :], jump[1:, :]))
 
     import cv2
-    from scipy.ndimage import binary_fill_holes, distance_transform_edt, find_objects
+    from scipy.ndimage import binary_fill_holes, find_objects
 
     count, cores = _components(strong, cut_right, cut_down)
     split_regions: list[range] = []  # the labels of the rocks each split region was cut into
@@ -939,8 +939,7 @@ def segment_rocks(
             index = np.zeros(mask.shape, dtype=np.int32)
             for n, piece in enumerate(pieces, start=1):
                 index[piece] = n
-            _, (ni, nj) = distance_transform_edt(index == 0, return_indices=True)
-            nearest = index[ni, nj]
+            nearest = _from_nearest(index, index == 0)
         kept_pieces = 0
         for n, piece in enumerate(pieces, start=1):
             region = (own | mask) if len(pieces) == 1 else (own | mask) & (nearest == n)

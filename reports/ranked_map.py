@@ -175,6 +175,8 @@ def _separate_labels(fig, ax, labels, extent: float) -> None:
     near = (apart[..., 0] < 0.25 * extent) & (apart[..., 1] < 0.06 * extent)
     if not near[~np.eye(len(anchors), dtype=bool)].any():
         return
+    from matplotlib.transforms import Bbox
+
     fig.draw_without_rendering()
     to_data = ax.transData.inverted()
     placed = []
@@ -188,7 +190,7 @@ def _separate_labels(fig, ax, labels, extent: float) -> None:
                 spots = [(cx + gap * step, cy - height / 2), (cx - gap * step - width, cy - height / 2),
                          (cx - width / 2, cy - gap * step - height), (cx - width / 2, cy + gap * step)]
                 free = [spot for spot in spots
-                        if not any(type(box).from_bounds(*spot, width, height).overlaps(other) for other in placed)]
+                        if not any(Bbox.from_bounds(*spot, width, height).overlaps(other) for other in placed)]
                 if free:
                     # a text's position is its anchor (left, baseline): shift it by what moves its box there
                     dx, dy = free[0][0] - box.x0, free[0][1] - box.y0

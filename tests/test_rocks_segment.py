@@ -436,7 +436,9 @@ def test_convex_bitten_ragged_or_tiny_masks_are_not_cut():
     # the pinched pair of the test above with ragged (non-convex) outlines: torn fragments, not two rocks
     teeth = (cols // 3) % 2 == 0
     ragged = (_disc(shape, (40, 35), 24) & ~(teeth & (rows < 24))) | _disc(shape, (46, 70), 14) & ~(teeth & (rows > 52))
-    for mask in (ellipse, bitten, cross, ragged, _disc(shape, (40, 50), 4) | _disc(shape, (40, 58), 4)):
+    tiny = _disc(shape, (40, 50), 3) | _disc(shape, (40, 56), 3)  # under 2 x min_pixels: no two rocks fit
+    assert tiny.sum() < 80
+    for mask in (ellipse, bitten, cross, ragged, tiny):
         (piece,) = _split_at_notches(mask, min_pixels=40)
         assert piece is mask
 
