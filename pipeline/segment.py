@@ -163,6 +163,11 @@ The recipe (every choice is a keyword of `segment_rocks`):
    image, step 2): only its part inside the stereo overlap was measured, so it is cut there just as at the
    image border (`cut_by_stereo_view` says which).
 10. **Ids** are 1..n in raster order of each mask's first pixel (top to bottom, then left to right).
+11. **Rocks only the left camera sees.** In the band of step 2 stereo measures nothing. There
+    `pipeline.left_only` looks for rocks by colour, with colour models of the rocks and the ground found above,
+    and only where those models tell the two apart (`look_outside_right_view`; only with
+    `ignore_outside_right`, since an exact disparity has no such band). They land in `Segmentation.left_only`:
+    masks and an approximate place, no size, never ranked.
 
 `remeasure_rocks` takes the rocks' points again, masks kept, from a reconstruction whose disparity was refined
 under them (`pipeline.silhouette`, which re-matches the rows under each rock's top silhouette).
@@ -174,6 +179,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pipeline.cloud import match_inside_right
+from pipeline.left_only import LeftOnlyRock, find_left_only_rocks
 from pipeline.reconstruction import Reconstruction
 
 
@@ -316,6 +322,8 @@ class Segmentation:
     """'arm' or 'camera': the frame of the ground model and of every RockSegment.points_arm."""
     heights: np.ndarray | None = None
     """(H, W) float32 height above the local ground of every pixel used (NaN elsewhere), for figures."""
+    left_only: list[LeftOnlyRock] = field(default_factory=list)
+    """Rocks in the band the right camera does not see, found by colour (`pipeline.left_only`): not ranged."""
 
 
 MAX_GROUND_CELLS = 250_000
@@ -801,6 +809,7 @@ def segment_rocks(
     refine_with_image: bool = True,
     split_at_notches: bool = True,
     main_cluster_only: bool = True,
+    look_outside_right_view: bool = True,
     seed: int = 0,
 ) -> Segmentation:
     """Find the ground and every rock standing on it (see the module docstring for each step and keyword)."""
@@ -1017,5 +1026,10 @@ def segment_rocks(
             "the edge of the right camera's view" if by_view == border else
             "the image border or the edge of the right camera's view")
         notes.append(f"{border} rock(s) cut by {where}: their size is a lower bound")
+    left_only = []
+    if look_outside_right_view and ignore_outside_right:
+        left_only = find_left_only_rocks(rec, ground, [r.mask for r in rocks], heights, camera_frame=camera_frame,
+                                         low_threshold_m=low_threshold_m, min_pixels=min_pixels,
+                                         min_size_m=min_size_m, max_range_m=max_range_m, seed=seed, notes=notes)
     return Segmentation(ground=ground, rocks=rocks, notes=notes, frame="camera" if camera_frame else "arm",
-                        heights=heights.astype(np.float32))
+                        heights=heights.astype(np.float32), left_only=left_only)

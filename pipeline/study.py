@@ -3,7 +3,8 @@
 Matching measured rocks to truth rocks (shared by the reports):
 - `match_by_labels`: by pixel overlap with a label image (rendered scenes: labels.png, one id per pixel);
   a target and a truth rock pair up when the truth rock covers the largest part of the target's mask and at
-  least `min_overlap` of it; each truth rock pairs with at most one target (the one with the larger overlap).
+  least `min_overlap` of it; each truth rock pairs with at most one target (the one with the larger overlap;
+  on a tie, the earlier in the list).
 - `match_by_centroid`: one-to-one nearest centroids (Hungarian assignment) within `max_distance_m`.
 
 `sizing_study(rows)`: each row is one matched rock, a dict with
@@ -41,7 +42,7 @@ def match_by_labels(masks: list[np.ndarray], labels: np.ndarray, min_overlap: fl
             candidates.append((int(counts[best]), index, int(ids[best])))
     matches: dict[int, int] = {}
     taken: set[int] = set()
-    for _, index, label in sorted(candidates, reverse=True):
+    for _, index, label in sorted(candidates, key=lambda c: (-c[0], c[1])):  # a tie goes to the earlier mask
         if label not in taken:
             matches[index] = label
             taken.add(label)
@@ -174,7 +175,7 @@ def truth_reconstruction(dataset):
 
 
 def evaluate_scene(targets, labels: np.ndarray, truth, min_visible_px: int = 400,
-                   seen_by_right: np.ndarray | None = None) -> dict:
+                   seen_by_right: np.ndarray | None = None, left_only=None) -> dict:
     """Detection and sizing against a rendered scene's truth.
 
     Truth rocks with at least `min_visible_px` pixels in `labels` are the ones that must be found (recall).
@@ -183,13 +184,19 @@ def evaluate_scene(targets, labels: np.ndarray, truth, min_visible_px: int = 400
     seen_by_right: optional (H, W) bool, the left pixels whose true match lies inside the right image; then
     `recall_stereo` counts only the rocks with >= min_visible_px such pixels (a rock, or the part of it, that
     only the left camera sees cannot be measured by stereo at all), beside `recall` over all.
+    left_only: the rocks found outside the right camera's view (`pipeline.left_only.LeftOnlyRock`; default
+    `targets.left_only` when there is one). They are detections like the targets (recall, precision, matched
+    one-to-one together), but have no size: `recall_ranged` counts the targets alone.
     Returns recall, precision, counts and the study rows of the matched rocks with >= min_visible_px pixels.
     """
+    if left_only is None:
+        left_only = getattr(targets, "left_only", [])
     truth_by_id = {int(t.id): t for t in truth}
     visible = np.bincount(labels.ravel(), minlength=max(truth_by_id, default=0) + 1)
     required = {rid for rid in truth_by_id if visible[rid] >= min_visible_px}
-    matches = match_by_labels([t.mask for t in targets], labels)
+    matches = match_by_labels([t.mask for t in targets] + [r.mask for r in left_only], labels)
     found = {label for label in matches.values() if label in required}
+    found_ranged = {label for index, label in matches.items() if label in required and index < len(targets)}
     if seen_by_right is not None:
         both = np.bincount(labels[seen_by_right].ravel(), minlength=len(visible))
         required_stereo = {rid for rid in required if both[rid] >= min_visible_px}
@@ -198,20 +205,23 @@ def evaluate_scene(targets, labels: np.ndarray, truth, min_visible_px: int = 400
     found_stereo = found & required_stereo
     rows = []
     for index, label in sorted(matches.items()):
-        if label in required:
+        if label in required and index < len(targets):
             row = target_row(targets[index], truth_by_id[label])
             row["visible_pixels"] = int(visible[label])
             rows.append(row)
+    detections = len(targets) + len(left_only)
     return {
-        "truth_rocks": len(required), "targets": len(targets), "found": len(found),
-        "true_detections": len(matches),
+        "truth_rocks": len(required), "targets": len(targets), "left_only": len(left_only),
+        "found": len(found), "found_ranged": len(found_ranged), "true_detections": len(matches),
         "recall": len(found) / len(required) if required else None,
+        "recall_ranged": len(found_ranged) / len(required) if required else None,
         "truth_rocks_stereo": len(required_stereo), "found_stereo": len(found_stereo),
         "recall_stereo": len(found_stereo) / len(required_stereo) if required_stereo else None,
         "outside_right": sorted(required - required_stereo),
-        "precision": len(matches) / len(targets) if targets else None,
+        "precision": len(matches) / detections if detections else None,
         "missed": sorted(required - found),
         "false_targets": [int(targets[i].id) for i in range(len(targets)) if i not in matches],
+        "false_left_only": [int(left_only[i].id) for i in range(len(left_only)) if len(targets) + i not in matches],
         "rows": rows,
     }
 
@@ -277,11 +287,13 @@ def evaluate_rendered(datasets, *, true_disparity: bool, min_visible_px: int = 4
     required = sum(s["truth_rocks"] for s in scenes)
     required_stereo = sum(s["truth_rocks_stereo"] for s in scenes)
     measured = sum(s["targets"] for s in scenes)
+    detections = measured + sum(s["left_only"] for s in scenes)
     return {
         "scenes": scenes,
         "recall": sum(s["found"] for s in scenes) / required if required else None,
+        "recall_ranged": sum(s["found_ranged"] for s in scenes) / required if required else None,
         "recall_stereo": sum(s["found_stereo"] for s in scenes) / required_stereo if required_stereo else None,
-        "precision": sum(s["true_detections"] for s in scenes) / measured if measured else None,
+        "precision": sum(s["true_detections"] for s in scenes) / detections if detections else None,
         "study": sizing_study(rows),
         "rows": rows,
         "seconds": seconds,

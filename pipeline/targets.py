@@ -56,11 +56,13 @@ class Target:
 
 
 class TargetList(list):
-    """A list of Target with the scene's notes (`.notes`)."""
+    """A list of Target with the scene's notes (`.notes`) and the rocks only the left camera sees (`.left_only`,
+    `pipeline.left_only.LeftOnlyRock`: not ranged, so not Targets)."""
 
-    def __init__(self, targets=(), notes=None):
+    def __init__(self, targets=(), notes=None, left_only=None):
         super().__init__(targets)
         self.notes: list[str] = list(notes or [])
+        self.left_only: list = list(left_only or [])
 
 
 def _dataset_pixel(rec: Reconstruction, uv_left: np.ndarray) -> tuple[float, float]:
@@ -99,7 +101,7 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
         if not any("no rocks" in n for n in notes):
             notes.append("no rocks found above the ground")
         _, science_notes = assign_science(rec, [], default_sv)
-        return TargetList([], notes + science_notes)
+        return TargetList([], notes + science_notes, segmentation.left_only)
     has_arm = rec.T_arm_from_camera is not None and segmentation.frame == "arm"
     if not has_arm:
         notes.append("no [arm]: distance, orientation and the workspace check are not available (NaN)")
@@ -114,7 +116,7 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
     seen_through = seen_through_test(rec.points_camera, rec.T_arm_from_camera, rec.intrinsics) if has_arm else None
     cylinder = _cylinder_on_the_ground(segmentation) if has_arm else None
 
-    targets = TargetList()
+    targets = TargetList(left_only=segmentation.left_only)
     for rock in rocks:
         target_notes: list[str] = []
         five = None

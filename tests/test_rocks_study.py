@@ -115,3 +115,31 @@ def test_recall_over_rocks_both_cameras_see_leaves_out_what_only_the_left_camera
     assert result["outside_right"] == [2] and result["precision"] == 1.0
     without = evaluate_scene([target], labels, truth, min_visible_px=400)
     assert without["recall_stereo"] == without["recall"] == 0.5
+
+
+def test_a_rock_found_by_the_left_camera_alone_is_a_detection_but_not_a_sized_row():
+    """The same scene: rock 2 found outside the right camera's view (pipeline.left_only) counts for recall and
+    precision, not for `recall_ranged` nor the sizing rows; a left-only blob on the ground is a false detection."""
+    from types import SimpleNamespace
+
+    from pipeline.study import evaluate_scene
+
+    labels = np.zeros((40, 80), dtype=np.uint16)
+    labels[5:30, 40:70] = 1
+    labels[5:30, 2:22] = 2
+    truth = [SimpleNamespace(id=k, footprint_area_m2=0.01, centroid_arm_m=[0.0, 1.0, -0.5]) for k in (1, 2)]
+    target = SimpleNamespace(mask=labels == 1, id=1, size_five_point_cm2=90.0, distance_five_point_cm=112.0,
+                             orientation_five_point_deg=0.0, size_cloud_cm2=95.0, distance_cm=111.0,
+                             orientation_deg=0.0, pixel_count=750, touches_border=False)
+    on_rock = SimpleNamespace(id=1, mask=labels == 2)
+    ground = np.zeros(labels.shape, dtype=bool)
+    ground[32:38, 2:12] = True
+    on_ground = SimpleNamespace(id=2, mask=ground)
+    result = evaluate_scene([target], labels, truth, min_visible_px=400, left_only=[on_rock, on_ground])
+    assert result["recall"] == 1.0 and result["recall_ranged"] == 0.5
+    assert result["precision"] == 2 / 3 and result["false_left_only"] == [2] and result["false_targets"] == []
+    assert [row["visible_pixels"] for row in result["rows"]] == [750]  # only the ranged target is sized
+    # a second detection of a rock that is already a target is a false one (matched one-to-one)
+    twice = evaluate_scene([target], labels, truth, min_visible_px=400,
+                           left_only=[SimpleNamespace(id=1, mask=labels == 1)])
+    assert twice["precision"] == 0.5 and twice["false_left_only"] == [1]

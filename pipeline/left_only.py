@@ -1,0 +1,272 @@
+"""Rocks that only the left camera sees: found by their colour, reported without a range or a size.
+
+A rectified pair leaves a band on the left of the left image that the right camera does not see: every pixel
+whose match u - d would lie left of the right image's first column (`pipeline.cloud.match_inside_right`). Stereo
+measures nothing there, so `segment_rocks` finds no rock there. Yet a rock in that band is in the left image,
+and a ground team looking at it would say it is there. This stage finds such rocks by appearance. It learns what
+rock and ground look like from the same image, where stereo has already told them apart. It then looks for
+rock-coloured blobs in the band.
+
+1. **Colour models.** Two Gaussian mixtures (`cv2.ml.EM`, 3 components, OpenCV's 8-bit CIE L*a*b*) are
+   trained. One is fitted to the pixels of the rocks `segment_rocks` kept (eroded by 2 px, so no edge pixel of
+   the ground is taken). The other is fitted to the pixels measured as ground (at most the low threshold high,
+   and more than 5 px from any rock). Each model takes half of its samples (at most `max_samples` = 2000 in
+   all): 3 components and 1000 samples keep the stage near 0.1 s a scene; 5 components and 4000 samples took
+   0.4 s and found the same rocks.
+2. **The gate.** Each model is checked on the other half of the samples, the pixels it was not trained on.
+   The models must tell rock from ground there at least `min_separation` (95 %) of the time, each way. If they
+   do not, nothing is looked for, and a note says so. Measured (dense SGBM, the worse of the two ways):
+   - the rendered scenes (the shipped ones, three other draws of their noise, sixteen held-out ones): 98-100 %
+     (their rocks are grey on brown soil);
+   - the real scenes, whose "rocks" are objects on a table or a street: Karlsruhe 88 % (rock) / 96 % (ground),
+     Middlebury Adirondack 95 / 71, ArtL 78 / 80, Motorcycle 88 / 91, Teddy 64 / 75, templeRing 85 / 63, the
+     OpenCV chessboard 70 / 70. Without the gate, the band of those scenes held 2-9 rock-coloured blobs of
+     40-12 000 px each (5 components, before the size floor).
+   So the cue is used only where the image shows that it works. On Mars, a rock of the soil's colour would shut
+   it off, and the note would say so.
+3. **Candidates.** Candidate pixels are those in the band, and those above the ground that no kept rock holds
+   (a piece of a rock cut by the band that `segment_rocks` dropped as too small). They become rock where the
+   log-likelihood ratio of the two models exceeds `min_log_ratio` (1). The result is opened (3 x 3); each
+   8-connected component, its holes filled, is a candidate.
+4. **Kept** when all of these hold:
+   - it has at least `min_pixels` pixels, and at least half of them lie in the band. A blob mostly inside the
+     stereo view was measured and dropped for a reason;
+   - it does not touch a kept rock. That would be the kept rock's own part in the band: a rock cut by the
+     edge of the view is already a target, flagged `cut_by_stereo_view`;
+   - the ray through its lowest pixel meets the ground in front of the camera (the ground model extended into
+     the band), within `max_range_m`;
+   - it is at least `min_size_m` (5 cm) wide, the floor of `segment_rocks`. Width here is the mask's column
+     span, scaled by the depth of that ground point. The widest part of a rock lies a little beyond its
+     lowest pixel, so this is a slight underestimate.
+5. **What is reported** (`LeftOnlyRock`): the mask in the left image, its pixel centroid, and the ground point
+   under its lowest pixel. From that point come an approximate distance |OC| (the centroid stands a few cm
+   beyond and above it). There is also the width across the view. Nothing else: no height, no footprint, no
+   five-point match. Such a rock is not ranked and gets no Touchability Index; the scene's notes name it.
+
+Measured on dense SGBM (the segmentations of `make bench`; every threshold above was set before these runs but
+the gate's 95 %, set between the rendered and the real scenes' figures):
+- shipped scenes: bench-stereo-a rocks 2 and 4 (1 141 px, 9.7 cm wide, 157 cm away against 160 cm true; 602
+  of rock 4's 640 px, 5.7 cm wide, 127 cm against 128 cm), nothing else. Rock 2 lies wholly in the band, rock
+  4 mostly. The same two, and nothing else, in each of three other noise draws;
+- sixteen held-out scenes: three rocks in the band (bench-held-out-211 rock 3, 214 rock 1, rover-b-311 rock 1),
+  no false one;
+- the real scenes: none (the gate).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_BOUNDARY_RUN = 9
+"""The band ends, on each row, at the first run of this many columns of which most match inside the right image:
+a lone pixel that happens to match inside does not end it."""
+
+
+@dataclass
+class LeftOnlyRock:
+    id: int
+    """1..n in raster order of the mask's first pixel (shown as L1, L2... beside the ranked targets)."""
+    mask: np.ndarray
+    """(H, W) bool in Reconstruction.left."""
+    pixel: tuple[float, float]
+    """(u, v) of the mask's centroid in Reconstruction.left."""
+    pixel_count: int
+    foot_m: np.ndarray
+    """(3,) the ground point under the mask's lowest pixel, in the segmentation's frame (arm, or camera)."""
+    distance_cm: float
+    """|O foot| in cm, the arm's origin to that ground point: the rock's centroid lies a little beyond it (NaN
+    without an [arm])."""
+    width_cm: float
+    """Across the view: the mask's column span at the depth of the foot point (a slight underestimate)."""
+    touches_border: bool
+
+
+def stereo_band(disparity: np.ndarray) -> np.ndarray:
+    """bool (H, W): the band on the left of each row whose matches lie outside the right image. On each row it
+    ends at the first column that matches inside and starts a run of `_BOUNDARY_RUN` columns of which most do (see `match_inside_right`); a row
+    with no such run (sky, no estimate) has no band."""
+    from scipy.ndimage import median_filter, uniform_filter1d
+
+    from pipeline.cloud import match_inside_right
+
+    inside = match_inside_right(disparity).astype(np.float32)
+    h, w = inside.shape
+    # mean over the run starting at each column (uniform_filter1d centres its window: shift by half a run)
+    run = uniform_filter1d(inside, _BOUNDARY_RUN, axis=1, mode="constant", origin=-(_BOUNDARY_RUN // 2))
+    starts = (inside > 0) & (run > 0.5)
+    boundary = np.where(starts.any(axis=1), starts.argmax(axis=1), 0)
+    # one row whose boundary jumps alone (a row of spurious matches) is not the band's edge
+    boundary = median_filter(boundary, size=_BOUNDARY_RUN, mode="nearest")
+    return np.arange(w)[None, :] < boundary[:, None]
+
+
+def _lab(image: np.ndarray) -> np.ndarray:
+    """(H * W, 3) uint8 CIE L*a*b* (OpenCV's 8-bit scaling) of an RGB or grey image."""
+    import cv2
+
+    if image.ndim == 2:
+        image = np.repeat(image[..., None], 3, axis=2)
+    return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2LAB).reshape(-1, 3)
+
+
+def _pack(lab: np.ndarray) -> np.ndarray:
+    """(N, 3) uint8 -> (N,) int32 codes, one per colour."""
+    lab = lab.astype(np.int32)
+    return (lab[:, 0] << 16) | (lab[:, 1] << 8) | lab[:, 2]
+
+
+def _unpack(codes: np.ndarray) -> np.ndarray:
+    return np.stack([codes >> 16, (codes >> 8) & 255, codes & 255], axis=1).astype(np.float64)
+
+
+class _Mixture:
+    """A Gaussian mixture fitted by cv2.ml.EM; `log_density` evaluates it for many samples at once (EM's own
+    predict2 takes one sample per call). One unit of L*a*b* variance is added to each component: a grey image's
+    a* and b* are constant, which makes a covariance singular."""
+
+    def __init__(self, samples: np.ndarray, components: int = 3):
+        import cv2
+
+        em = cv2.ml.EM_create()
+        em.setClustersNumber(min(components, len(samples)))
+        em.setCovarianceMatrixType(cv2.ml.EM_COV_MAT_GENERIC)
+        em.setTermCriteria((cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 30, 1e-3))
+        em.trainEM(samples)
+        self.means = em.getMeans()
+        covs = [c + np.eye(3) for c in em.getCovs()]
+        self.inverses = np.array([np.linalg.inv(c) for c in covs])
+        weights = np.clip(em.getWeights().ravel(), 1e-12, None)
+        self.log_norms = np.log(weights) - 0.5 * np.array([np.linalg.slogdet(c)[1] for c in covs]) \
+            - 1.5 * np.log(2 * np.pi)
+
+    def log_density(self, x: np.ndarray) -> np.ndarray:
+        per_component = np.empty((len(self.means), len(x)))
+        for k, (mean, inverse) in enumerate(zip(self.means, self.inverses)):
+            d = x - mean
+            per_component[k] = self.log_norms[k] - 0.5 * ((d @ inverse) * d).sum(axis=1)
+        top = per_component.max(axis=0)
+        return top + np.log(np.exp(per_component - top).sum(axis=0))
+
+
+def _ray_to_ground(rec, ground, u: float, v: float, camera_frame: bool) -> np.ndarray | None:
+    """Where the ray through left pixel (u, v) meets the local ground (None: it does not, in front)."""
+    k = rec.intrinsics
+    direction = np.array([(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0])
+    origin = np.zeros(3)
+    if not camera_frame:
+        rotation, origin = rec.T_arm_from_camera[:3, :3], rec.T_arm_from_camera[:3, 3].astype(np.float64)
+        direction = rotation @ direction
+    slope = float(ground.normal @ direction)
+    if slope >= 0:  # the ray climbs (or runs level): it meets no ground ahead
+        return None
+    s = -float(ground.plane_height(origin[None])[0]) / slope
+    for _ in range(3):  # the local correction, by Newton steps on the height along the ray
+        point = origin + s * direction
+        local_slope = float(ground.local_normal(point) @ direction)
+        if local_slope >= 0:
+            return None
+        s -= float(ground.height(point)[0]) / local_slope
+    return origin + s * direction if s > 0 else None
+
+
+def find_left_only_rocks(rec, ground, rock_masks: list[np.ndarray], heights: np.ndarray, *, camera_frame: bool,
+                         low_threshold_m: float = 0.004, min_pixels: int = 40, min_size_m: float = 0.05,
+                         max_range_m: float | None = None, min_separation: float = 0.95,
+                         min_log_ratio: float = 1.0, max_samples: int = 2000, seed: int = 0,
+                         notes: list[str] | None = None) -> list[LeftOnlyRock]:
+    """The rocks in the band the right camera does not see, by colour (module docstring); `notes` gets the
+    scene's note. `rock_masks` are the rocks already found, `heights` the height above the ground of each pixel
+    (NaN where none was measured)."""
+    import cv2
+    from scipy.ndimage import binary_fill_holes
+
+    notes = notes if notes is not None else []
+    if rec.disparity is None or rec.right is None or not rock_masks:
+        return []
+    band = stereo_band(rec.disparity)
+    if not band.any():
+        return []
+    h, w = band.shape
+    rocks = np.zeros((h, w), dtype=bool)
+    for mask in rock_masks:
+        rocks |= mask
+    disc = lambda n: cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * n + 1, 2 * n + 1))  # noqa: E731
+    rock_core = cv2.erode(rocks.astype(np.uint8), disc(2)).astype(bool)
+    near_rock = cv2.dilate(rocks.astype(np.uint8), disc(5)).astype(bool)
+    with np.errstate(invalid="ignore"):
+        on_ground = np.isfinite(heights) & (heights <= low_threshold_m) & ~near_rock
+        raised = np.isfinite(heights) & (heights > low_threshold_m) & ~rocks
+    colours = _lab(rec.left)
+    rng = np.random.default_rng(seed)
+
+    def halves(where):
+        index = np.flatnonzero(where.ravel())
+        if len(index) > max_samples:
+            index = np.sort(rng.choice(index, max_samples, replace=False))
+        samples = colours[index].astype(np.float64)
+        return samples[0::2], samples[1::2]
+
+    (rock_fit, rock_check), (ground_fit, ground_check) = halves(rock_core), halves(on_ground)
+    if min(len(rock_fit), len(rock_check), len(ground_fit), len(ground_check)) < 100:
+        return []
+    cv2.setRNGSeed(seed)  # EM starts from k-means on OpenCV's global RNG
+    rock_model, ground_model = _Mixture(rock_fit), _Mixture(ground_fit)
+
+    def log_ratio(x):
+        return rock_model.log_density(x) - ground_model.log_density(x)
+
+    rock_right = float(np.mean(log_ratio(rock_check) > 0))
+    ground_right = float(np.mean(log_ratio(ground_check) < 0))
+    if min(rock_right, ground_right) < min_separation:
+        notes.append(f"rocks only the left camera sees are not looked for: the colours of the rocks and the ground "
+                     f"found by stereo do not tell them apart (rock {100 * rock_right:.0f} %, ground "
+                     f"{100 * ground_right:.0f} % told right, {100 * min_separation:.0f} % needed)")
+        return []
+
+    candidates = (band | raised) & ~rocks
+    # An 8-bit image has far fewer distinct colours than pixels: score each colour once.
+    where = np.flatnonzero(candidates.ravel())
+    distinct, which = np.unique(_pack(colours[where]), return_inverse=True)
+    rock_like = np.zeros((h, w), dtype=np.uint8)
+    rock_like.ravel()[where] = (log_ratio(_unpack(distinct)) > min_log_ratio)[which]
+    rock_like = cv2.morphologyEx(rock_like, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    count, components, stats, _ = cv2.connectedComponentsWithStats(rock_like, connectivity=8)
+    touching_rock = cv2.dilate(rocks.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    found = []
+    for c in range(1, count):
+        if stats[c, cv2.CC_STAT_AREA] < min_pixels:
+            continue
+        x0, y0, bw, bh = (int(stats[c, i]) for i in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH,
+                                                    cv2.CC_STAT_HEIGHT))
+        window = (slice(y0, y0 + bh), slice(x0, x0 + bw))
+        mask = binary_fill_holes(components[window] == c) & candidates[window]
+        if band[window][mask].mean() < 0.5 or touching_rock[window][mask].any():
+            continue
+        rows, cols = np.nonzero(mask)
+        lowest = rows.max()
+        foot = _ray_to_ground(rec, ground, x0 + float(np.median(cols[rows == lowest])), y0 + float(lowest),
+                              camera_frame)
+        if foot is None:
+            continue
+        horizontal = float(np.linalg.norm(foot)) if camera_frame else float(np.hypot(foot[0], foot[1]))
+        if max_range_m is not None and horizontal > max_range_m:
+            continue
+        depth = foot[2] if camera_frame else float((np.linalg.inv(rec.T_arm_from_camera) @ np.append(foot, 1))[2])
+        width_m = bw * depth / rec.intrinsics.fx
+        if width_m < min_size_m:
+            continue
+        full = np.zeros((h, w), dtype=bool)
+        full[window] = mask
+        found.append(LeftOnlyRock(
+            id=0, mask=full, pixel=(x0 + float(cols.mean()), y0 + float(rows.mean())), pixel_count=int(mask.sum()),
+            foot_m=foot, distance_cm=float("nan") if camera_frame else 100.0 * float(np.linalg.norm(foot)),
+            width_cm=100.0 * width_m,
+            touches_border=bool(x0 == 0 or y0 == 0 or x0 + bw == w or y0 + bh == h)))
+    found.sort(key=lambda r: int(np.flatnonzero(r.mask.ravel())[0]))
+    for number, rock in enumerate(found, start=1):
+        rock.id = number
+    if found:
+        notes.append(f"{len(found)} rock(s) only the left camera sees (the band outside the right camera's view), "
+                     "found by colour: not ranged, sized or ranked (move the rover or the mast to measure them)")
+    return found
