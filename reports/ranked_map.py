@@ -68,7 +68,8 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
     """Draw the ranked map of one results.json dict into `ax` (a new figure if None); return the figure.
 
     Artists carry gids for checking: "target-<id>" (the rock's circle), "touchable-<id>" (its ring),
-    "label-<id>", "sector-<name>-<side>", "reach", "rigid-workspace".
+    "label-<id>", "left-only-L<n>" (a rock only the left camera sees: dotted, unranked), "sector-<name>-<side>",
+    "reach", "rigid-workspace".
     """
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
@@ -86,7 +87,9 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
 
     extent = max([reach_cm or 0.0, workspace[1] + workspace[2]]
                  + [max(abs(100 * t["centroid_arm_m"][0]), abs(100 * t["centroid_arm_m"][1]))
-                    + equal_area_diameter_cm(t["size_cm2"]) for t in targets]) * 1.08
+                    + equal_area_diameter_cm(t["size_cm2"]) for t in targets]
+                 + [max(abs(100 * r["foot_arm_m"][0]), abs(100 * r["foot_arm_m"][1])) + (r.get("width_cm") or 0.0)
+                    for r in results.get("left_only") or [] if r.get("foot_arm_m") is not None]) * 1.08
     extent = extent or 100.0
     sector_radius = reach_cm or extent / 1.08
 
@@ -131,6 +134,17 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
                         if leading else None)
         labels.append((target["rank"], x, y, radius + 0.01 * extent, label))
 
+    for rock in results.get("left_only") or []:
+        # Where the rock stands is known only roughly (the ground under its lowest pixel) and its size not at
+        # all: a dashed outline as wide as it is across the view, no fill, no rank.
+        if rock.get("foot_arm_m") is None or rock.get("width_cm") is None:
+            continue
+        x, y = 100.0 * rock["foot_arm_m"][0], 100.0 * rock["foot_arm_m"][1]
+        radius = max(rock["width_cm"], min_diameter) / 2
+        ax.add_patch(Circle((x, y), radius, fill=False, edgecolor="0.35", linestyle=":", linewidth=1.2, zorder=6,
+                            gid=f"left-only-{rock['id']}"))
+        ax.text(x + radius * 1.3 + 0.01 * extent, y, f"{rock['id']} (left camera only)", fontsize=6, color="0.3",
+                zorder=7, gid=f"label-{rock['id']}")
     ax.set_xlim(-extent, extent)
     ax.set_ylim(-0.35 * extent, extent)
     ax.set_aspect("equal")
@@ -139,6 +153,8 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
     ax.grid(True, linewidth=0.3, alpha=0.5)
     touchable = sum(bool(t["touchable"]) for t in targets)
     title = f"{results.get('dataset', '')}: {len(targets)} targets, {touchable} touchable (TIndex > {threshold:g}%)"
+    if results.get("left_only"):
+        title += f"; {len(results['left_only'])} left camera only (unranked)"
     if not results.get("scored", True):
         title = f"{results.get('dataset', '')}: not scored"
         ax.text(0, 0.5 * extent, results.get("reason") or "", ha="center", va="center", wrap=True, fontsize=10)

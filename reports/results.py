@@ -9,6 +9,10 @@
  "settings": {"threshold": 80.0, "default_sv": 0.0, "sizing": "cloud" | "five-point"},
  "versions": {"touchability": ..., "numpy": ..., ...},
  "segments": [{"id", "pixel": [u, v], "area_px", "touches_border"}],   # every rock segmented
+ "left_only": [{"id": "L1", "pixel", "area_px", "touches_border",      # optional: rocks only the left camera
+                "foot_arm_m": [x, y, z] | null, "distance_cm", "width_cm"}],  # sees (pipeline.left_only);
+                                                   # never ranked or scored: no range, only the ground point
+                                                   # under the mask's lowest pixel and the width across the view
  "targets": [{"id", "pixel": [u, v], "centroid_arm_m": [x, y, z], "distance_cm", "orientation_deg",
               "size_cm2", "size_five_point_cm2", "size_cloud_cm2", "length_cm", "width_cm", "height_cm",
               "sv", "tindex", "rank", "touchable", "in_rigid_workspace",
@@ -115,6 +119,14 @@ def validate(results: Mapping) -> None:
             chosen = target["size_cloud_cm2"] if method == "cloud" else target["size_five_point_cm2"]
             if chosen is None or abs(chosen - target["size_cm2"]) > 1e-6:
                 problems.append(f"{where}.size_cm2 is not the {method} size")
+    left_only = results.get("left_only", [])
+    if not isinstance(left_only, list):
+        problems.append("left_only must be a list")
+    else:
+        for index, rock in enumerate(left_only):
+            absent = [name for name in ("id", "pixel", "area_px", "distance_cm", "width_cm") if name not in rock]
+            if absent:
+                problems.append(f"left_only[{index}]: missing {absent}")
     if len(set(map(str, ids))) != len(ids):
         problems.append("target ids repeat")
     ranks = sorted(t.get("rank") for t in targets if isinstance(t.get("rank"), int))

@@ -156,6 +156,8 @@ def build_results(dataset, reconstruction, segmentation, targets, settings: dict
         "versions": versions(),
         "segments": [_segment_record(rock, reconstruction) for rock in segmentation.rocks],
         "targets": [],
+        "left_only": [_left_only_record(rock, reconstruction, segmentation.frame)
+                      for rock in getattr(segmentation, "left_only", [])],
     }
     if dataset.arm is None or not targets:
         return results
@@ -273,6 +275,17 @@ def _segment_record(rock, reconstruction) -> dict:
             "touches_border": bool(rock.touches_border)}
 
 
+def _left_only_record(rock, reconstruction, frame: str) -> dict:
+    """A rock only the left camera sees (pipeline.left_only): where it is, roughly; never scored."""
+    record = _segment_record(rock, reconstruction)
+    record["id"] = f"L{rock.id}"
+    arm = frame == "arm"
+    record.update(foot_arm_m=[clean_number(v) for v in rock.foot_m] if arm else None,
+                  distance_cm=clean_number(rock.distance_cm, 1) if arm else None,
+                  width_cm=clean_number(rock.width_cm, 1))
+    return record
+
+
 def _truth_matcher(dataset, targets):
     """target -> its truth rock's figures, or None (no truth, or no truth rock matches it).
 
@@ -353,7 +366,9 @@ def _overlays(results: dict, segmentation, targets) -> list[dict]:
         if points is not None:
             five[_id(target)] = np.asarray(points.pixels, dtype=float)
     return [{"id": _id(rock), "mask": rock.mask, "five_points": five.get(_id(rock)), "rank": rank.get(_id(rock))}
-            for rock in segmentation.rocks]
+            for rock in segmentation.rocks] + [
+        {"id": f"L{rock.id}", "mask": rock.mask, "five_points": None, "rank": None, "label": f"L{rock.id}"}
+        for rock in getattr(segmentation, "left_only", [])]
 
 
 def _write_cloud(destination: Path, cloud) -> None:

@@ -105,6 +105,13 @@ def test_run_writes_every_output_with_a_valid_schema(batch):
     assert sorted(g for g in gids if g.startswith("target-")) == sorted(f"target-{t['id']}" for t in targets)
     assert sorted(g for g in gids if g.startswith("touchable-")) == sorted(
         f"touchable-{t['id']}" for t in targets if t["touchable"])
+    # bench-stereo-a's rock 2 lies wholly where the right camera does not see: found by colour, listed apart,
+    # never ranked, and drawn dotted on the map
+    left_only = results["left_only"]
+    assert left_only and all(str(r["id"]).startswith("L") for r in left_only)
+    assert not {str(r["id"]) for r in left_only} & ({str(t["id"]) for t in targets} | segment_ids)
+    assert all(r["pixel"][0] < width / 4 and r["width_cm"] >= 5 for r in left_only)
+    assert sorted(g for g in gids if g.startswith("left-only-")) == sorted(f"left-only-{r['id']}" for r in left_only)
 
 
 def test_second_run_is_identical_and_an_unchanged_dataset_is_skipped(batch, tmp_path, capsys):

@@ -59,6 +59,9 @@ def test_good_results_pass_and_survive_json():
     results = good_results()
     validate(results)
     validate(json.loads(json.dumps(results)))
+    results["left_only"] = [{"id": "L1", "pixel": [3.0, 4.0], "area_px": 500, "touches_border": False,
+                             "foot_arm_m": [-0.9, 1.2, -0.5], "distance_cm": 157.0, "width_cm": 9.7}]
+    validate(results)  # optional, and never ranked: the ranks of the targets are still 1..2
 
 
 @pytest.mark.parametrize(("break_it", "message"), [
@@ -71,6 +74,8 @@ def test_good_results_pass_and_survive_json():
     (lambda r: r["targets"][0].update(rank=2) or r["targets"][1].update(rank=1), "rank order"),
     (lambda r: r.update(scored=False), "scored is false"),
     (lambda r: r.pop("settings"), "missing top-level"),
+    (lambda r: r.update(left_only={"id": "L1"}), "left_only must be a list"),
+    (lambda r: r.update(left_only=[{"id": "L1", "pixel": [3.0, 4.0], "area_px": 500}]), r"left_only\[0\]: missing"),
 ])
 def test_broken_results_are_named(break_it, message):
     results = copy.deepcopy(good_results())

@@ -1,7 +1,8 @@
 """Benchmark "rocks": detection and sizing on the shipped rendered stereo scenes, and the five-point method's speed.
 
 Accuracy (for rocks with >= 400 visible pixels, against truth.json, pooled over the stereo scenes under
-datasets/rendered): detection recall and precision; for each sizing method (point cloud, five-point) the
+datasets/rendered): detection recall and precision (a rock only the left camera sees, `pipeline.left_only`, counts as detected:
+`recall_ranged` counts the ranged targets alone); for each sizing method (point cloud, five-point) the
 footprint-area relative error (|measured / truth - 1|, median and 90th percentile), the distance error and the
 orientation error (medians). Twice: on Reconstructions from the exact disparity (disparity_true.pfm) and on the
 dense SGBM reconstruction (`pipeline.reconstruct.reconstruct`). The study by size class and range is included.
@@ -38,14 +39,15 @@ ROOT = Path(__file__).resolve().parents[2]
 def _summary(result: dict) -> dict:
     methods = result["study"]["methods"]
     return {
-        "recall": result["recall"], "recall_stereo": result["recall_stereo"], "precision": result["precision"],
-        "rocks_scored": result["study"]["n_rocks"],
+        "recall": result["recall"], "recall_ranged": result["recall_ranged"], "recall_stereo": result["recall_stereo"],
+        "precision": result["precision"], "rocks_scored": result["study"]["n_rocks"],
+        "left_only_found": sum(s["left_only"] for s in result["scenes"]),
         "cloud": methods["cloud"]["all"], "cloud_uncut": methods["cloud"]["uncut"],
         "five_point": methods["five_point"]["all"],
         "by_size": {m: methods[m]["by_size"] for m in methods},
         "by_range": {m: methods[m]["by_range"] for m in methods},
-        "scenes": [{k: s[k] for k in ("scene", "recall", "recall_stereo", "precision", "missed", "outside_right",
-                                      "false_targets")}
+        "scenes": [{k: s[k] for k in ("scene", "recall", "recall_ranged", "recall_stereo", "precision", "missed",
+                                      "outside_right", "left_only", "false_targets", "false_left_only")}
                    for s in result["scenes"]],
     }
 
@@ -121,7 +123,8 @@ def _other_noise_realisations(scenes, seeds=(1, 2, 3)) -> dict:
                 render_scene(specs[dataset.name], Path(root) / dataset.name, noise_seed=seed)
             result = evaluate_rendered(rendered_stereo_scenes(root), true_disparity=False)
         cloud = result["study"]["methods"]["cloud"]["all"]
-        runs[str(seed)] = {"recall": result["recall"], "recall_stereo": result["recall_stereo"],
+        runs[str(seed)] = {"recall": result["recall"], "recall_ranged": result["recall_ranged"],
+                           "recall_stereo": result["recall_stereo"],
                            "precision": result["precision"], "rocks_scored": result["study"]["n_rocks"],
                            **{key: cloud[key] for key in ("area_abs_rel_error_median", "area_abs_rel_error_p90",
                                                           "area_rel_error_median_signed")}}
