@@ -25,7 +25,8 @@ NOTE_LINES_PER_PAGE = 70
 def draw_left_image(ax, image: np.ndarray, overlays: Sequence[Mapping]) -> None:
     """The reference image with each rock's outline, five points (P1..P4 dots, C0 a cross) and rank label.
 
-    Each overlay: {"id", "mask" (H, W bool), "five_points" ((5, 2) [P1, P2, P3, P4, C0] or None), "rank" or None}.
+    Each overlay: {"id", "mask" (H, W bool), "five_points" ((5, 2) [P1, P2, P3, P4, C0] or None), "rank" or None,
+    optionally "label" (the text shown; default #rank, or r<id> for a rock that was not ranked)}.
     Artists carry gids "outline-<id>", "five-points-<id>", "c0-<id>".
     """
     ax.imshow(image, cmap="gray" if image.ndim == 2 else None, interpolation="none")
@@ -35,7 +36,13 @@ def draw_left_image(ax, image: np.ndarray, overlays: Sequence[Mapping]) -> None:
             continue
         ranked = overlay.get("rank") is not None
         colour = "yellow" if ranked else "deepskyblue"
-        contour = ax.contour(mask.astype(np.uint8), levels=[0.5], colors=[colour], linewidths=1.0)
+        # Contoured over the mask's box (1 px wider where the image allows), not the whole image: a contour set
+        # keeps its grid, and a whole 1024 x 768 grid per rock held ~20 MB each until the page was saved.
+        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+        r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, mask.shape[0])
+        c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, mask.shape[1])
+        contour = ax.contour(np.arange(c0, c1), np.arange(r0, r1), mask[r0:r1, c0:c1].astype(np.uint8),
+                             levels=[0.5], colors=[colour], linewidths=1.0)
         contour.set_gid(f"outline-{overlay['id']}")
         points = overlay.get("five_points")
         if points is not None:
@@ -48,7 +55,7 @@ def draw_left_image(ax, image: np.ndarray, overlays: Sequence[Mapping]) -> None:
         else:
             rows, cols = np.nonzero(mask)
             anchor = np.array([cols.mean(), rows.mean()])
-        label = f"#{overlay['rank']}" if ranked else f"r{overlay['id']}"
+        label = overlay.get("label") or (f"#{overlay['rank']}" if ranked else f"r{overlay['id']}")
         ax.annotate(label, anchor, xytext=(5, -5), textcoords="offset points", fontsize=7, color="black",
                     bbox=dict(boxstyle="round,pad=0.15", facecolor=colour, edgecolor="none", alpha=0.85))
     ax.set_axis_off()

@@ -155,8 +155,24 @@ def test_left_image_draws_outline_five_points_and_rank():
     dots = artists_with_gid(fig, "five-points-3")[0]
     assert np.allclose(np.c_[dots.get_xdata(), dots.get_ydata()], five[:4])
     assert artists_with_gid(fig, "c0-3")[0].get_xdata()[0] == 24.5
-    assert artists_with_gid(fig, "outline-3")
+    outline = artists_with_gid(fig, "outline-3")[0]
+    # the outline runs half-way between the mask's pixel centres and the background's, in image coordinates
+    vertices = np.concatenate([path.vertices for path in outline.get_paths()])
+    assert vertices[:, 0].min() == pytest.approx(14.5) and vertices[:, 0].max() == pytest.approx(34.5)
+    assert vertices[:, 1].min() == pytest.approx(9.5) and vertices[:, 1].max() == pytest.approx(19.5)
     assert [t.get_text() for t in ax.texts] == ["#1"]
+    plt.close(fig)
+
+
+def test_left_image_takes_a_label_for_a_rock_that_is_not_ranked_and_outlines_a_rock_at_the_border():
+    image = np.zeros((40, 60, 3), dtype=np.uint8)
+    mask = np.zeros((40, 60), dtype=bool)
+    mask[0:12, 0:8] = True  # in the image's corner, as a rock only the left camera sees often is
+    fig, ax = plt.subplots()
+    draw_left_image(ax, image, [{"id": "L1", "mask": mask, "five_points": None, "rank": None, "label": "L1"}])
+    vertices = np.concatenate([path.vertices for path in artists_with_gid(fig, "outline-L1")[0].get_paths()])
+    assert vertices[:, 0].max() == pytest.approx(7.5) and vertices[:, 1].max() == pytest.approx(11.5)
+    assert [t.get_text() for t in ax.texts] == ["L1"]
     plt.close(fig)
 
 
@@ -188,3 +204,22 @@ def test_membership_page_shows_every_variable_from_the_fuzzy_figures(tmp_path):
     assert "reach of 100 cm" in page.get_suptitle()
     pixels = dict(_membership_pixels(100.0))
     assert all(image.ndim == 3 and image.shape[2] == 3 and image.std() > 0 for image in pixels.values())
+
+
+def test_a_rock_only_the_left_camera_sees_is_drawn_dotted_and_unranked():
+    results = table1_results()
+    results["left_only"] = [{"id": "L1", "pixel": [5.0, 100.0], "area_px": 1141, "touches_border": False,
+                             "foot_arm_m": [-0.9, 1.2, -0.5], "distance_cm": 157.0, "width_cm": 9.7},
+                            {"id": "L2", "pixel": [5.0, 100.0], "area_px": 400, "touches_border": False,
+                             "foot_arm_m": None, "distance_cm": None, "width_cm": 6.0}]  # no arm frame: no place
+    fig = draw_ranked_map(results)
+    drawn = artists_with_gid(fig, "left-only-")
+    assert [a.get_gid() for a in drawn] == ["left-only-L1"]
+    circle = drawn[0]
+    assert not circle.get_fill() and circle.get_linestyle() == ":"
+    # as wide as the rock across the view, or the map's smallest mark (as a small target is)
+    assert circle.center == pytest.approx((-90.0, 120.0)) and 9.7 / 2 <= circle.radius < 6.0
+    assert "L1 (left camera only)" in [a.get_text() for a in artists_with_gid(fig, "label-L")]
+    assert "2 left camera only (unranked)" in fig.axes[0].get_title()
+    assert len(artists_with_gid(fig, "target-")) == 9  # the ranked targets are unchanged
+    plt.close(fig)
