@@ -59,8 +59,9 @@ from dataclasses import dataclass
 import numpy as np
 
 _BOUNDARY_RUN = 9
-"""The band ends, on each row, at the first run of this many columns of which most match inside the right image:
-a lone pixel that happens to match inside does not end it."""
+"""The band ends, on each row, where a run of this many columns starts most of which match inside the right
+image: a lone pixel that happens to match inside does not end it. The band's edge is then median-filtered over
+as many rows."""
 
 
 @dataclass
@@ -83,9 +84,9 @@ class LeftOnlyRock:
 
 
 def stereo_band(disparity: np.ndarray) -> np.ndarray:
-    """bool (H, W): the band on the left of each row whose matches lie outside the right image. On each row it
-    ends at the first column that matches inside and starts a run of `_BOUNDARY_RUN` columns of which most do (see `match_inside_right`); a row
-    with no such run (sky, no estimate) has no band."""
+    """bool (H, W): the band on the left of each row whose matches lie outside the right image
+    (`match_inside_right`). On each row it ends at the first column that matches inside and starts a run of
+    `_BOUNDARY_RUN` columns most of which do; a row with no such column (sky, no estimate) has no band."""
     from scipy.ndimage import median_filter, uniform_filter1d
 
     from pipeline.cloud import match_inside_right

@@ -387,7 +387,7 @@ def _counts(out_dir: Path) -> dict:
         return {}
     targets = results.get("targets", [])
     return {"targets": len(targets), "touchable": sum(bool(t.get("touchable")) for t in targets),
-            "scored": bool(results.get("scored"))}
+            "scored": bool(results.get("scored")), "left_only": len(results.get("left_only", []))}
 
 
 class _Stages:

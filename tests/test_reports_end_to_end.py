@@ -121,7 +121,8 @@ def test_second_run_is_identical_and_an_unchanged_dataset_is_skipped(batch, tmp_
     assert main(["run", str(scene), "--out", str(out), "--no-progress"]) == 0
     assert "skipped" in capsys.readouterr().out  # inputs, settings and code unchanged since the batch
     assert main(["run", str(scene), "--out", str(out), "--force", "--no-progress"]) == 0
-    assert "done" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert "done" in said and "more seen by the left camera only, not ranked" in said
     assert (out / SCENE / "results.json").read_bytes() == first  # recomputed from scratch, byte-identical
     stamp = (out / SCENE / "results.json").stat().st_mtime_ns
     assert main(["run", str(scene), "--out", str(out), "--no-progress"]) == 0

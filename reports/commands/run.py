@@ -74,6 +74,8 @@ class Run:
                 counts = outcome.summary
                 scored = (f"{counts.get('targets', 0)} targets, {counts.get('touchable', 0)} touchable"
                           if counts.get("scored", True) else "not scored (no [arm])")
+                if counts.get("left_only"):
+                    scored += f"; {counts['left_only']} more seen by the left camera only, not ranked"
                 print(f"{outcome.name}: {outcome.status} ({scored}) -> {self.out / outcome.name}")
         failed = sum(o.status == "failed" for o in outcomes)
         if failed:
