@@ -20,8 +20,8 @@ rock-coloured blobs in the band.
      (their rocks are grey on brown soil);
    - the real scenes, whose "rocks" are objects on a table or a street: Karlsruhe 88 % (rock) / 96 % (ground),
      Middlebury Adirondack 95 / 71, ArtL 78 / 80, Motorcycle 88 / 91, Teddy 64 / 75, templeRing 85 / 63, the
-     OpenCV chessboard 70 / 70. Without the gate, the band of those scenes held 2-9 rock-coloured blobs of
-     40-12 000 px each (5 components, before the size floor).
+     OpenCV chessboard 70 / 70. Without the gate, the bands of six of them held 2-9 rock-coloured blobs each,
+     of 40-12 000 px (5 components, before the size floor).
    So the cue is used only where the image shows that it works. On Mars, a rock of the soil's colour would shut
    it off, and the note would say so.
 3. **Candidates.** Candidate pixels are those in the band, and those above the ground that no kept rock holds
