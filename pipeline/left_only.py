@@ -150,25 +150,19 @@ class _Mixture:
         return top + np.log(np.exp(per_component - top).sum(axis=0))
 
 
-def _ray_to_ground(rec, ground, u: float, v: float, camera_frame: bool) -> np.ndarray | None:
-    """Where the ray through left pixel (u, v) meets the local ground (None: it does not, in front)."""
+def _ray_to_ground(rec, ground, u: float, v: float, camera_frame: bool) -> tuple[np.ndarray, float] | None:
+    """(point, depth): where the ray through left pixel (u, v) meets the local ground, and that point's depth in
+    the left camera (the ray's parameter, its camera-frame direction having z = 1); None if it meets none ahead."""
     k = rec.intrinsics
     direction = np.array([(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0])
     origin = np.zeros(3)
     if not camera_frame:
         rotation, origin = rec.T_arm_from_camera[:3, :3], rec.T_arm_from_camera[:3, 3].astype(np.float64)
         direction = rotation @ direction
-    slope = float(ground.normal @ direction)
-    if slope >= 0:  # the ray climbs (or runs level): it meets no ground ahead
+    if float(ground.normal @ direction) >= 0:  # the ray climbs (or runs level): it meets no ground ahead
         return None
-    s = -float(ground.plane_height(origin[None])[0]) / slope
-    for _ in range(3):  # the local correction, by Newton steps on the height along the ray
-        point = origin + s * direction
-        local_slope = float(ground.local_normal(point) @ direction)
-        if local_slope >= 0:
-            return None
-        s -= float(ground.height(point)[0]) / local_slope
-    return origin + s * direction if s > 0 else None
+    s = ground.line_parameter(origin, direction)
+    return (origin + s * direction, s) if s is not None and s > 0 else None
 
 
 def find_left_only_rocks(rec, ground, rock_masks: list[np.ndarray], heights: np.ndarray, *, camera_frame: bool,
@@ -246,14 +240,14 @@ def find_left_only_rocks(rec, ground, rock_masks: list[np.ndarray], heights: np.
             continue
         rows, cols = np.nonzero(mask)
         lowest = rows.max()
-        foot = _ray_to_ground(rec, ground, x0 + float(np.median(cols[rows == lowest])), y0 + float(lowest),
-                              camera_frame)
-        if foot is None:
+        hit = _ray_to_ground(rec, ground, x0 + float(np.median(cols[rows == lowest])), y0 + float(lowest),
+                             camera_frame)
+        if hit is None:
             continue
+        foot, depth = hit
         horizontal = float(np.linalg.norm(foot)) if camera_frame else float(np.hypot(foot[0], foot[1]))
         if max_range_m is not None and horizontal > max_range_m:
             continue
-        depth = foot[2] if camera_frame else float((np.linalg.inv(rec.T_arm_from_camera) @ np.append(foot, 1))[2])
         width_m = bw * depth / rec.intrinsics.fx
         if width_m < min_size_m:
             continue

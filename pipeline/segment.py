@@ -281,6 +281,23 @@ class GroundModel:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         return self.plane_height(points) - self.correction(self.in_plane(points))
 
+    def line_parameter(self, origin, direction, steps: int = 3) -> float | None:
+        """s where the line origin + s direction meets the local ground (height 0): the plane's crossing, then
+        Newton steps on the height along the line for the local correction. None where the line runs parallel
+        to the ground."""
+        origin, direction = np.asarray(origin, dtype=np.float64), np.asarray(direction, dtype=np.float64)
+        slope = float(self.normal @ direction)
+        if abs(slope) < 1e-9:
+            return None
+        s = -float(self.plane_height(origin[None])[0]) / slope
+        for _ in range(steps):
+            point = origin + s * direction
+            slope = float(self.local_normal(point) @ direction)
+            if abs(slope) < 1e-9:
+                return None
+            s -= float(self.height(point)[0]) / slope
+        return s
+
     def local_normal(self, point) -> np.ndarray:
         """Unit normal of the local ground surface under `point` (the plane's normal tilted by the correction)."""
         ab = self.in_plane(np.asarray(point, dtype=np.float64).reshape(1, 3))

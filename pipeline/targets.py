@@ -82,15 +82,8 @@ def _cylinder_on_the_ground(segmentation: Segmentation):
     if segmentation.ground.tilted:
         return default
     axis = np.array([default.centre_right_m, default.centre_ahead_m, 0.0])
-    ground = segmentation.ground
-    # the ground's height along +Z at the axis: solve height(axis + z e_z) = 0 (one Newton step is exact for a
-    # plane; two cover the gentle local correction)
-    z = 0.0
-    for _ in range(2):
-        point = axis + [0.0, 0.0, z]
-        slope = float(ground.local_normal(point)[2]) or 1.0
-        z -= float(ground.height(point)[0]) / slope
-    return dataclasses.replace(default, base_z_m=z)
+    z = segmentation.ground.line_parameter(axis, [0.0, 0.0, 1.0])  # the ground's height under the axis
+    return dataclasses.replace(default, base_z_m=z if z is not None else 0.0)
 
 
 def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv: float = 0.0) -> TargetList:

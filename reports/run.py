@@ -157,7 +157,7 @@ def build_results(dataset, reconstruction, segmentation, targets, settings: dict
         "segments": [_segment_record(rock, reconstruction) for rock in segmentation.rocks],
         "targets": [],
         "left_only": [_left_only_record(rock, reconstruction, segmentation.frame)
-                      for rock in getattr(segmentation, "left_only", [])],
+                      for rock in segmentation.left_only],
     }
     if dataset.arm is None or not targets:
         return results
@@ -368,7 +368,7 @@ def _overlays(results: dict, segmentation, targets) -> list[dict]:
     return [{"id": _id(rock), "mask": rock.mask, "five_points": five.get(_id(rock)), "rank": rank.get(_id(rock))}
             for rock in segmentation.rocks] + [
         {"id": f"L{rock.id}", "mask": rock.mask, "five_points": None, "rank": None, "label": f"L{rock.id}"}
-        for rock in getattr(segmentation, "left_only", [])]
+        for rock in segmentation.left_only]
 
 
 def _write_cloud(destination: Path, cloud) -> None:

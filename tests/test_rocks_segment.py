@@ -461,3 +461,10 @@ def test_a_small_rock_leaning_on_a_big_one_is_cut_off_at_the_notches_of_their_ou
             k = best_label(rock.mask, labels)
             assert (labels[rock.mask] == k).mean() > 0.9 and (rock.mask & (labels == k)).sum() > 0.7 * (labels == k).sum()
         assert any("cut in two where the outline pinches" in note for note in seg.notes)
+
+
+def test_a_line_meets_the_ground_where_its_height_is_zero():
+    ground = GroundModel.plane([0.0, 0.0, 1.0], 0.6)  # z = -0.6
+    s = ground.line_parameter([0.0, 0.0, 0.0], [0.0, 1.0, -0.5])
+    assert s == pytest.approx(1.2) and ground.height(np.array([0.0, 1.2, -0.6]))[0] == pytest.approx(0.0)
+    assert ground.line_parameter([0.0, 0.0, 0.0], [1.0, 1.0, 0.0]) is None  # level: it never meets the plane
