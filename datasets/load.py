@@ -359,7 +359,8 @@ def _arm(reader: _Reader) -> ArmConfig | None:
     reach = reader.number(arm, "arm", "reach_m", positive=True)
     T_camera = reader.transform(arm, "arm", "T_arm_from_camera", required=True)
     T_world = reader.transform(arm, "arm", "T_arm_from_world", required=False)
-    return ArmConfig(reach_m=reach, T_arm_from_camera=T_camera, T_arm_from_world=T_world)
+    ground_z = reader.number(arm, "arm", "ground_z_m", required=False)
+    return ArmConfig(reach_m=reach, T_arm_from_camera=T_camera, T_arm_from_world=T_world, ground_z_m=ground_z)
 
 
 def _truth_rocks(path: Path, image_size: tuple[int, int]) -> tuple[TruthRock, ...]:

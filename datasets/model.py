@@ -38,6 +38,10 @@ class ArmConfig:
     """4x4 rigid transform, p_arm = T @ p_camera (homogeneous, metres), of the left / reference camera."""
     T_arm_from_world: np.ndarray | None = None
     """4x4, for a multi-view model with known world poses."""
+    ground_z_m: float | None = None
+    """The support surface's z in the arm frame (metres; negative: below the shoulder), as a rover knows it from
+    its wheels' contact plane; None when not given. The ground model looks for a level surface at this height
+    before it falls back to the largest level plane in view."""
 
 
 @dataclass(frozen=True)
