@@ -392,7 +392,10 @@ def disparity_from_depth(depth_m: float, fx: float, baseline_m: float, doffs: fl
 
 
 def _ground_z_arm(dataset) -> float:
-    """Arm-frame Z of the ground: [terrain] ground_z_arm_m, else -[render] arm_shoulder_height_m, else 0."""
+    """Arm-frame Z of the ground: [arm] ground_z_m, else [terrain] ground_z_arm_m, else -[render]
+    arm_shoulder_height_m, else 0."""
+    if dataset.arm is not None and dataset.arm.ground_z_m is not None:
+        return float(dataset.arm.ground_z_m)
     extra = dataset.extra if isinstance(dataset.extra, dict) else {}
     terrain, render = extra.get("terrain"), extra.get("render")
     if isinstance(terrain, dict) and "ground_z_arm_m" in terrain:
@@ -410,7 +413,7 @@ def disparity_range(dataset, *, intrinsics=None, baseline_m: float | None = None
     The camera arguments default to the dataset's; pass those of the rectified pair when rectified here.
     Geometry: the nearest thing the camera sees is where the rays of the bottom image corners meet a plane
     `max_rock_height_m` above the ground (rock tops); its disparity times `margin` tops the range. The
-    ground is at arm-frame Z = `ground_z_arm_m` of the dataset's [terrain] table, or minus the
+    ground is at arm-frame Z = [arm] ground_z_m, or `ground_z_arm_m` of the dataset's [terrain] table, or minus the
     `arm_shoulder_height_m` of its [render] table, else at the shoulder's height (Z = 0), which overstates
     how near the ground is: a wider search, never a lost rock. Without an arm the range is a quarter of the image width.
     """

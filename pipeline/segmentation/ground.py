@@ -156,42 +156,97 @@ MAX_GROUND_CELLS = 250_000
 sees to the horizon would not fit in memory."""
 
 
-def fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, degree: int, trim_m: float,
-                grid_cell_m: float, seed: int, notes: list[str], max_tilt_deg: float = 30.0,
-                ground_quantile: float = 0.5) -> GroundModel:
-    """The ground under `points` (N, 3) float64, metres, `up` (3,) a unit vector of their frame.
-
-    A RANSAC plane (Open3D, inliers within `ransac_threshold_m`; on at most 60 000 points sampled with `seed`,
-    which also seeds Open3D), turned to face `up`. If it is tilted more than `max_tilt_deg` from `up`, it comes
-    back with `tilted` set and a line in `notes`. Otherwise, with `degree` > 0 and at least 50 inliers, the
-    local correction is fitted to the points within `ransac_threshold_m` of the plane, then trimmed loose to
-    tight (5 cm down to `trim_m` above the current surface): a polynomial of `degree` and, with `grid_cell_m`
-    > 0, a grid of `grid_cell_m` cells (coarsened beyond MAX_GROUND_CELLS) holding the per-cell
-    `ground_quantile` of the residuals (cells with under 20 points take their nearest neighbour's). `notes` is
-    appended to in place.
-    """
+def _ransac_plane(points: np.ndarray, threshold_m: float, seed: int) -> tuple[np.ndarray, float, np.ndarray]:
+    """Open3D's RANSAC plane of `points` (N, 3) float64: unit normal (3,), offset d (n.p + d = 0), inlier indices."""
     import open3d as o3d
 
-    rng = np.random.default_rng(seed)
-    sample = points if len(points) <= 60000 else points[rng.choice(len(points), 60000, replace=False)]
     o3d.utility.random.seed(seed)
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample.astype(np.float64)))
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
     # Open3D's RANSAC runs its trials in parallel and stops early once the best plane is 'probable enough':
     # with several threads the plane then depends on their timing (it moved between two runs of one scene: see
     # docs/notes/segmentation.md). One thread makes the seed decide the plane.
     threads = o3d.utility.get_max_threads()
     o3d.utility.set_max_threads(1)
     try:
-        (a, b, c, d), inliers = cloud.segment_plane(distance_threshold=ransac_threshold_m, ransac_n=3,
-                                                     num_iterations=1000)
+        (a, b, c, d), inliers = cloud.segment_plane(distance_threshold=threshold_m, ransac_n=3, num_iterations=1000)
     finally:
         o3d.utility.set_max_threads(threads)
     normal = np.array([a, b, c], dtype=np.float64)
     scale = np.linalg.norm(normal)
-    normal, d = normal / scale, d / scale
-    if normal @ up < 0:
-        normal, d = -normal, -d
-    tilt = np.degrees(np.arccos(np.clip(normal @ up, -1, 1)))
+    return normal / scale, float(d / scale), np.asarray(inliers, dtype=np.int64)
+
+
+def _tilt_deg(normal: np.ndarray, up: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(abs(normal @ up), -1, 1))))
+
+
+LEVEL_PLANE_TRIES = 3
+"""How many planes `fit_ground` takes off the points, largest first, looking for a level one."""
+
+
+def _level_plane(sample: np.ndarray, up: np.ndarray, threshold_m: float, seed: int, max_tilt_deg: float,
+                 ground_z: float | None, band_m: float, notes: list[str]):
+    """(normal, d, inliers, tilt_deg) of the ground plane in `sample` (N, 3), normal facing `up`.
+
+    With `ground_z` (the support surface's height along `up`, metres): the RANSAC plane of the points within
+    `band_m` of that height, if it is level (tilt <= `max_tilt_deg`). Else the largest plane; if it is tilted
+    more than `max_tilt_deg`, its inliers are set aside and the next largest tried (LEVEL_PLANE_TRIES in all):
+    the largest *level* plane. When none is level, the largest plane comes back (the caller marks it tilted).
+    """
+    if ground_z is not None:
+        near = np.flatnonzero(np.abs(sample @ up - ground_z) < band_m)
+        if len(near) >= 100:
+            normal, d, inliers = _ransac_plane(sample[near], threshold_m, seed)
+            normal, d = (normal, d) if normal @ up >= 0 else (-normal, -d)
+            tilt = _tilt_deg(normal, up)
+            if tilt <= max_tilt_deg:
+                notes.append(f"ground: the level plane at the given ground height ({ground_z:+.3f} m): "
+                             f"{-d - ground_z:+.3f} m from it, tilted {tilt:.1f} deg")
+                return normal, d, near[inliers], tilt
+            notes.append(f"ground: the plane near the given ground height ({ground_z:+.3f} m) is tilted "
+                         f"{tilt:.0f} deg; the largest level plane is used instead")
+        else:
+            notes.append(f"ground: {len(near)} points within {band_m:.2f} m of the given ground height "
+                         f"({ground_z:+.3f} m); the largest level plane is used instead")
+    remaining = np.arange(len(sample))
+    first = None
+    for attempt in range(LEVEL_PLANE_TRIES):
+        normal, d, inliers = _ransac_plane(sample[remaining], threshold_m, seed + attempt)
+        normal, d = (normal, d) if normal @ up >= 0 else (-normal, -d)
+        tilt = _tilt_deg(normal, up)
+        found = (normal, d, remaining[inliers], tilt)
+        if tilt <= max_tilt_deg:
+            if attempt > 0:
+                notes.append(f"ground: the largest plane in view is tilted {first[3]:.0f} deg; the ground is the "
+                             f"largest level plane (plane {attempt + 1} by size)")
+            return found
+        first = first or found
+        remaining = np.delete(remaining, inliers)
+        if len(remaining) < 100:
+            break
+    return first
+
+
+def fit_ground(points: np.ndarray, up: np.ndarray, ransac_threshold_m: float, degree: int, trim_m: float,
+                grid_cell_m: float, seed: int, notes: list[str], max_tilt_deg: float = 30.0,
+                ground_quantile: float = 0.5, ground_z: float | None = None,
+                ground_band_m: float = 0.10) -> GroundModel:
+    """The ground under `points` (N, 3) float64, metres, `up` (3,) a unit vector of their frame.
+
+    A level RANSAC plane (Open3D, inliers within `ransac_threshold_m`; on at most 60 000 points sampled with
+    `seed`, which also seeds Open3D), facing `up`: the one at `ground_z` (metres along `up`, the support
+    surface's height a rover knows from its wheels; within `ground_band_m`) when given, else the largest
+    plane tilted at most `max_tilt_deg` from `up` (`_level_plane`). If no plane is level, it comes back with
+    `tilted` set and a line in `notes`. Otherwise, with `degree` > 0 and at least 50 inliers, the local
+    correction is fitted to the points within `ransac_threshold_m` of the plane, then trimmed loose to tight
+    (5 cm down to `trim_m` above the current surface): a polynomial of `degree` and, with `grid_cell_m` > 0, a
+    grid of `grid_cell_m` cells (coarsened beyond MAX_GROUND_CELLS) holding the per-cell `ground_quantile` of
+    the residuals (cells with under 20 points take their nearest neighbour's). `notes` is appended to in place.
+    """
+    rng = np.random.default_rng(seed)
+    sample = points if len(points) <= 60000 else points[rng.choice(len(points), 60000, replace=False)]
+    normal, d, inliers, tilt = _level_plane(sample, up, ransac_threshold_m, seed, max_tilt_deg, ground_z,
+                                            ground_band_m, notes)
     model = GroundModel.plane(normal, d)
     if tilt > max_tilt_deg:
         notes.append(f"the dominant plane is tilted {tilt:.0f} deg from 'up': it is not the ground "

@@ -268,8 +268,9 @@ def segment_rocks(
 
     # Without an arm frame 'up' is only the camera's -y: a camera pitched down by more than 30 deg sees the ground
     # tilted that much, so there the dominant plane is the ground whatever its tilt.
+    ground_z = None if camera_frame or rec.dataset.arm is None else rec.dataset.arm.ground_z_m
     ground = fit_ground(points[used], up, ransac_threshold_m, ground_degree, 0.5 * height_threshold_m,
-                         ground_cell_m, seed, notes, max_tilt_deg=90.0 if camera_frame else 30.0)
+                         ground_cell_m, seed, notes, max_tilt_deg=90.0 if camera_frame else 30.0, ground_z=ground_z)
     if ground.tilted and not camera_frame:
         notes.append("no ground in view: no rocks segmented")
         return Segmentation(ground=ground, rocks=[], notes=notes, frame="arm")
