@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "reconstruct": "reports.commands.reconstruct:Reconstruct",
     "calibrate": "reports.commands.calibrate:Calibrate",
     "render-scenes": "reports.commands.render_scenes:RenderScenes",
+    "render-world": "reports.commands.render_world:RenderWorld",
     "score": "reports.commands.score:Score",
     "fis": "reports.commands.fis:Fis",
     "study": "reports.commands.study:Study",
