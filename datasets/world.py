@@ -281,6 +281,8 @@ class WorldScene:
     noise_sigma: float
     vignetting: float
     jpeg_quality: int | None
+    horizon: bool = False
+    """A low, wide view whose top rows see far terrain and sky (`WorldSetup.horizon`)."""
     far_hills_m: float = 0.0
     """Height of the hills on the far terrain (they rise from 25 m out; `far_terrain_height`)."""
 
@@ -402,7 +404,7 @@ def build_world(spec: WorldSpec) -> WorldScene:
     sun = np.array([math.cos(elevation) * math.sin(azimuth), math.cos(elevation) * math.cos(azimuth),
                     math.sin(elevation)])
     return WorldScene(spec, rig, ground, extent, rocks, clutter, cameras, sun, arm_base, touching, support,
-                      support_z, ground_albedo, setup.noise_sigma, setup.vignetting, setup.jpeg_quality, far_hills_m)
+                      support_z, ground_albedo, setup.noise_sigma, setup.vignetting, setup.jpeg_quality, setup.horizon, far_hills_m)
 
 
 def _tray(rng, camera, ground):

@@ -245,7 +245,7 @@ def _truth_document(scene: WorldScene, rocks: list[dict]) -> dict:
         "scene": scene.spec.name, "seed": scene.spec.seed, "reach_m": rig.reach_m,
         "frames": "centroid_arm_m in the arm frame (m): origin at the shoulder, +Y forward, +X right, +Z up",
         "sun_direction_world": [round(float(x), 6) for x in scene.sun],
-        "world": {"version": WORLD_VERSION, "generator": generator_hash(), "support": scene.support,
+        "world": {"version": WORLD_VERSION, "generator": generator_hash(), "support": scene.support, "horizon": scene.horizon,
                   "ground_z_arm_m": round(scene.ground_z_arm_m, 6), "clutter": [c.kind for c in scene.clutter],
                   "camera_height_m": round(rig.camera_height_m, 4), "pitch_deg": round(rig.pitch_deg, 3),
                   "yaw_deg": round(rig.yaw_deg, 3), "baseline_m": round(rig.baseline_m, 4),

@@ -143,3 +143,18 @@ def test_a_rock_found_by_the_left_camera_alone_is_a_detection_but_not_a_sized_ro
     twice = evaluate_scene([target], labels, truth, min_visible_px=400,
                            left_only=[SimpleNamespace(id=1, mask=labels == 1)])
     assert twice["precision"] == 0.5 and twice["false_left_only"] == [1]
+
+
+def test_target_row_gives_each_methods_centroid_error():
+    from types import SimpleNamespace
+
+    from pipeline.measurement import target_row
+
+    truth = SimpleNamespace(id=4, footprint_area_m2=0.01, centroid_arm_m=[0.1, 1.0, -0.5])
+    target = SimpleNamespace(id=1, size_five_point_cm2=90.0, distance_five_point_cm=112.0,
+                             orientation_five_point_deg=0.0, size_cloud_cm2=95.0, distance_cm=111.0,
+                             orientation_deg=0.0, pixel_count=750, touches_border=False,
+                             centroid_arm_m=np.array([0.1, 1.03, -0.46]), centroid_five_point_arm_m=None)
+    row = target_row(target, truth)
+    assert row["cloud_centroid_error_cm"] == pytest.approx(5.0)
+    assert np.isnan(row["five_point_centroid_error_cm"])

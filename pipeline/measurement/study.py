@@ -17,7 +17,8 @@ Matching measured rocks to truth rocks (shared by the reports):
     truth_area_cm2, truth_distance_cm, truth_orientation_deg  (truth)
     <method>_area_cm2, <method>_distance_cm, <method>_orientation_deg  for method in ("five_point", "cloud")
 and optionally `cut` (True: the target was flagged as cut by the image border or the edge of the right camera's
-view, so its size is a lower bound; missing: False). Missing or NaN values are skipped. Each method's figures
+view, so its size is a lower bound; missing: False); `target_row` also gives `cloud_centroid_error_cm` and
+`five_point_centroid_error_cm` (|measured - true centroid|, arm frame), which the study leaves to its callers. Missing or NaN values are skipped. Each method's figures
 come over all rows (`all`), over the rows not flagged cut (`uncut`: the sizes the tool states as measured), by
 size class and by range. Errors: area relative error (measured / truth - 1; medians of its absolute
 value and of its sign), distance absolute error (cm), orientation absolute error (deg, wrapped to +-180).
@@ -155,7 +156,16 @@ def target_row(target, truth_rock) -> dict:
         "cloud_distance_cm": float(target.distance_cm),
         "cloud_orientation_deg": float(target.orientation_deg),
         "pixel_count": int(target.pixel_count), "cut": bool(target.touches_border),
+        "cloud_centroid_error_cm": _centroid_error_cm(getattr(target, "centroid_arm_m", None), c),
+        "five_point_centroid_error_cm": _centroid_error_cm(getattr(target, "centroid_five_point_arm_m", None), c),
     }
+
+
+def _centroid_error_cm(measured, truth: np.ndarray) -> float:
+    """|measured - truth| in cm (arm frame); NaN when the method gave no centroid."""
+    if measured is None:
+        return float("nan")
+    return float(100.0 * np.linalg.norm(np.asarray(measured, dtype=np.float64) - truth))
 
 
 def truth_reconstruction(dataset):

@@ -1,6 +1,7 @@
 """Benchmarks behind `make bench`: one module per topic, each with `run() -> dict` of measured figures.
 
-`python -m reports.benchmarks --out DIR [--only NAME ...]` writes DIR/<topic>.json for each and DIR/summary.csv.
+`python -m reports.benchmarks --out DIR [--only NAME ...]` writes DIR/<topic>.json for each and DIR/summary.csv
+(and DIR/<topic>.md where the topic's module has `markdown(figures) -> str`, a short table).
 Speed goals are compared side by side in one run (ratios), because shared machines are noisy.
 
 Each topic measures part of the flow (images -> reconstruction -> segmentation -> measurement -> TIndex -> reports)
@@ -15,5 +16,6 @@ TOPICS: dict[str, str] = {
     "fuzzy": "fuzzy_eval",
     "fuzzy_study": "fuzzy_study",
     "rocks": "rocks",
+    "rocks_world": "rocks_world",
     "pds": "pds",
 }

@@ -33,7 +33,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench: {topic} ...", flush=True)
         started = time.perf_counter()
         try:
-            figures = importlib.import_module(f"reports.benchmarks.{TOPICS[topic]}").run()
+            module = importlib.import_module(f"reports.benchmarks.{TOPICS[topic]}")
+            figures = module.run()
         except Exception as error:  # one broken benchmark must not hide the others' figures
             print(f"bench: {topic} failed: {error!r}", file=sys.stderr)
             failed.append(topic)
@@ -41,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
         figures = {"topic": topic, "machine": platform.machine(), "python": platform.python_version(),
                    "wall_s": round(time.perf_counter() - started, 2), **figures}
         (args.out / f"{topic}.json").write_text(json.dumps(figures, indent=2) + "\n")
+        if hasattr(module, "markdown"):
+            (args.out / f"{topic}.md").write_text(module.markdown(figures))
         _flatten("", figures, rows, topic)
         print(json.dumps(figures, indent=2), flush=True)
     with open(args.out / "summary.csv", "w", newline="") as handle:
