@@ -550,6 +550,12 @@ def load(path: str | Path, *, max_megapixels: float = MAX_MEGAPIXELS) -> Dataset
         if bounding_box is None or bounding_box.shape != (2, 3) or not np.isfinite(bounding_box).all():
             raise reader.error("truth.bounding_box_world_m", "must be [[xmin, ymin, zmin], [xmax, ymax, zmax]]")
     arm = fields.pop("arm") if kind == "pds" else _arm(reader)
+    self_mask = reader.file(camera, "camera", "self_mask", required=False)
+    if self_mask is not None:
+        mask_size = _image_size(self_mask, "camera.self_mask", max_megapixels)
+        if mask_size != tuple(image_size):
+            raise reader.error("camera.self_mask", f"image size {mask_size[0]}x{mask_size[1]} differs from the "
+                                                   f"left / reference image's {image_size[0]}x{image_size[1]}")
     truth_images = {}
     for field, key, default in (("labels", "labels", "labels.png"), ("disparity_true", "disparity", "disparity_true.pfm"),
                                 ("mask_nonoccluded", "mask_nonoccluded", "mask_nonoccluded.png")):
@@ -560,7 +566,7 @@ def load(path: str | Path, *, max_megapixels: float = MAX_MEGAPIXELS) -> Dataset
         name=name, kind=kind, root=root, intrinsics=intrinsics, image_size=image_size,
         arm=arm, science=_science(reader, image_size),
         truth=_truth_rocks(truth_file, image_size) if truth_file is not None else None, truth_file=truth_file,
-        **truth_images, bounding_box_world_m=bounding_box, extra=extra, **fields,
+        **truth_images, bounding_box_world_m=bounding_box, extra=extra, self_mask=self_mask, **fields,
     )
 
 

@@ -119,6 +119,9 @@ class Dataset:
     reference_image: Path | None = None
     baseline_image: Path | None = None
     model: Path | None = None
+    self_mask: Path | None = None
+    """[camera] self_mask: an image the size of the left / reference image, non-zero where the rover's own
+    hardware (wheels, deck, the arm in its known pose) is in view; those pixels are never a rock."""
     # both
     arm: ArmConfig | None = None
     """None: reconstruct and segment, score nothing."""
@@ -144,7 +147,7 @@ class Dataset:
         return self.root / "dataset.toml"
 
     def input_files(self) -> list[Path]:
-        files = [self.toml_path, self.left, self.right, self.calibration, *self.images]
+        files = [self.toml_path, self.left, self.right, self.calibration, self.self_mask, *self.images]
         return [Path(f) for f in files if f is not None and Path(f).is_file()]
 
     def fingerprint(self) -> str:

@@ -12,7 +12,8 @@ those whose point the right camera sees unoccluded), `rests_on` (the rock it lie
 
 dataset.toml gets `[arm] ground_z_m` = the support surface's z in the arm frame below the shoulder (the tray's
 top on a raised-support scene). Output: dataset.toml, left.png/right.png (or .jpg), truth.json, labels.png
-(uint16 rock ids; 0 = ground, clutter, sky), disparity_true.pfm (NaN where the ray meets nothing: sky).
+(uint16 rock ids; 0 = ground, clutter, sky), disparity_true.pfm (NaN where the ray meets nothing: sky), and
+where the rover's own hardware is in view, self_mask.png (`[camera] self_mask`: 255 on the wheel, arm, deck).
 """
 from __future__ import annotations
 
@@ -33,6 +34,8 @@ from datasets.world import FAMILIES, WORLD_VERSION, WorldScene, WorldSpec, build
 SKY_HORIZON = np.array([0.78, 0.66, 0.55])
 SKY_ZENITH = np.array([0.45, 0.5, 0.62])
 # material ids per triangle: 0 soil, 1 rock, 2 + i clutter[i]
+HARDWARE = ("wheel", "arm", "deck")
+"""The clutter kinds that are the rover's own hardware: the left camera's self_mask.png marks them."""
 _SOIL, _ROCK = 0, 1
 
 
@@ -150,6 +153,19 @@ class WorldRenderer:
         depth = np.where(hit, t, np.inf).astype(np.float32).reshape(camera.height, camera.width)
         return image, depth, labels.reshape(camera.height, camera.width)
 
+    def hardware_mask(self, camera) -> np.ndarray:
+        """(H, W) uint8, 255 where the camera's ray first meets the rover's own hardware (HARDWARE clutter:
+        wheel, arm, deck), else 0: the self mask a rover computes from its own geometry and arm pose."""
+        import open3d as o3d
+
+        hardware = np.array([False, False] + [c.kind in HARDWARE for c in self.scene.clutter])
+        hits = self.raycaster.cast_rays(o3d.core.Tensor(camera.rays().reshape(-1, 6)))
+        primitive = hits["primitive_ids"].numpy().astype(np.int64)
+        hit = np.isfinite(hits["t_hit"].numpy())
+        mask = np.zeros(len(primitive), dtype=bool)
+        mask[hit] = hardware[self.triangle_material[primitive[hit]]]
+        return (255 * mask).astype(np.uint8).reshape(camera.height, camera.width)
+
     def _vignette(self, camera) -> np.ndarray:
         """Radial fall-off 1 - k (r / r_corner)^2 of the linear radiance (k = the scene's vignetting)."""
         v, u = np.mgrid[0:camera.height, 0:camera.width].astype(np.float64)
@@ -191,6 +207,9 @@ def render_world(spec: WorldSpec, out_dir: str | Path, *, overwrite: bool = True
         for name, image in (("left", left), ("right", right)):
             cv2.imwrite(str(work / f"{name}{suffix}"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR), options)
         cv2.imwrite(str(work / "labels.png"), labels)
+        self_mask = renderer.hardware_mask(scene.cameras[0])
+        if self_mask.any():
+            cv2.imwrite(str(work / "self_mask.png"), self_mask)
         rig = scene.rig
         with np.errstate(divide="ignore"):
             disparity = np.where(np.isfinite(depth), rig.fx * rig.baseline_m / depth, np.nan)
@@ -199,7 +218,8 @@ def render_world(spec: WorldSpec, out_dir: str | Path, *, overwrite: bool = True
         truth_rocks = _truth_rocks(scene, labels, seen)
         T_arm_from_camera = scene.T_arm_from_world @ scene.cameras[0].T_world_from_camera
         (work / "truth.json").write_text(json.dumps(_truth_document(scene, truth_rocks), indent=1) + "\n")
-        (work / "dataset.toml").write_text(_dataset_toml(scene, T_arm_from_camera, suffix, truth_rocks))
+        (work / "dataset.toml").write_text(_dataset_toml(scene, T_arm_from_camera, suffix, truth_rocks,
+                                                         self_mask=bool(self_mask.any())))
         if out_dir.exists():
             if not overwrite:
                 raise FileExistsError(out_dir)
@@ -257,7 +277,8 @@ def _truth_document(scene: WorldScene, rocks: list[dict]) -> dict:
     }
 
 
-def _dataset_toml(scene: WorldScene, T_arm_from_camera, suffix: str, truth_rocks: list[dict]) -> str:
+def _dataset_toml(scene: WorldScene, T_arm_from_camera, suffix: str, truth_rocks: list[dict], *,
+                  self_mask: bool = False) -> str:
     rig, K = scene.rig, scene.cameras[0].K
     lines = [
         f"# Rendered by datasets/world_render.py (world v{WORLD_VERSION}, seed {scene.spec.seed}); "
@@ -265,7 +286,9 @@ def _dataset_toml(scene: WorldScene, T_arm_from_camera, suffix: str, truth_rocks
         f'name = "{scene.spec.name}"', 'kind = "stereo"', "", "[camera]",
         f'left = "left{suffix}"', f'right = "right{suffix}"',
         f"fx = {float(K[0, 0])!r}", f"fy = {float(K[1, 1])!r}", f"cx = {float(K[0, 2])!r}", f"cy = {float(K[1, 2])!r}",
-        f"baseline_m = {rig.baseline_m!r}", "", "[arm]", f"reach_m = {rig.reach_m!r}",
+        f"baseline_m = {rig.baseline_m!r}", *(['self_mask = "self_mask.png"   # the rover\'s wheel, arm, deck in view']
+                                               if self_mask else []),
+        "", "[arm]", f"reach_m = {rig.reach_m!r}",
         f"T_arm_from_camera = {_matrix_toml(T_arm_from_camera)}",
         f"ground_z_m = {scene.ground_z_arm_m!r}   # the support surface's z in the arm frame",
         "", "[render]   # how it was made (informative)", f"seed = {scene.spec.seed}", f"world_version = {WORLD_VERSION}",

@@ -37,7 +37,12 @@ def test_groups_split_recall_and_sizing_by_family_range_and_visibility():
         {"family": "angular", "in_reach": False, "both": False, "found": True, "found_ranged": False, "row": None},
         {"family": "angular", "in_reach": False, "both": True, "found": False, "found_ranged": False, "row": None},
     ]
-    groups = rocks_world._groups(rocks)
+    for rock in rocks:
+        rock["past_range"] = False
+    past = {"family": "rounded", "in_reach": False, "both": True, "found": False, "found_ranged": False, "row": None,
+            "past_range": True}
+    groups = rocks_world._groups(rocks + [past])
+    assert groups["range:past_analysed_range"]["truth_rocks"] == 1  # counted apart, in no other group
     pooled = groups["pooled"]
     assert pooled["truth_rocks"] == 4 and pooled["recall"] == 0.75 and pooled["recall_ranged"] == 0.5
     tabular = groups["family:tabular"]

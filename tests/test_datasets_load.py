@@ -361,3 +361,31 @@ def test_rigid_check_accepts_rotations_and_refuses_scaling(rotation_vector, tran
     scaled = T.copy()
     scaled[:3, :3] *= scale
     assert "orthonormal" in datasets.rigid_transform_problem(scaled)
+
+
+def test_a_self_mask_loads_and_one_of_another_size_is_refused(tmp_path):
+    folder = make_stereo(tmp_path / "d", GOOD.replace('baseline_m = 0.3', 'baseline_m = 0.3\nself_mask = "mask.png"'))
+    cv2.imwrite(str(folder / "mask.png"), np.zeros((32, 32), np.uint8))
+    dataset = load(folder)
+    assert dataset.self_mask == (folder / "mask.png").resolve()
+    before = dataset.fingerprint()
+    cv2.imwrite(str(folder / "mask.png"), np.full((32, 32), 255, np.uint8))
+    assert load(folder).fingerprint() != before  # the mask is an input of the run
+    cv2.imwrite(str(folder / "mask.png"), np.zeros((48, 32), np.uint8))
+    with pytest.raises(DatasetError, match="differs from the left") as raised:
+        load(folder)
+    assert raised.value.field == "camera.self_mask"
+    (folder / "mask.png").unlink()
+    with pytest.raises(DatasetError) as raised:
+        load(folder)
+    assert raised.value.field == "camera.self_mask" and "not found" in raised.value.message
+
+
+def test_the_ground_height_is_read_from_the_arm_section(tmp_path):
+    folder = make_stereo(tmp_path / "d", GOOD.replace("reach_m = 2.3", "reach_m = 2.3\nground_z_m = -0.8"))
+    assert load(folder).arm.ground_z_m == -0.8
+    assert load(make_stereo(tmp_path / "e")).arm.ground_z_m is None
+    folder = make_stereo(tmp_path / "f", GOOD.replace("reach_m = 2.3", 'reach_m = 2.3\nground_z_m = "low"'))
+    with pytest.raises(DatasetError) as raised:
+        load(folder)
+    assert raised.value.field == "arm.ground_z_m"

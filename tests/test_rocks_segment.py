@@ -524,3 +524,43 @@ def test_a_given_ground_height_with_no_points_near_it_falls_back_with_a_note():
     ground = fit_ground(floor, np.array([0.0, 0.0, 1.0]), 0.02, 0, 0.0075, 0.15, 0, notes, ground_z=-0.3)
     assert abs(ground.offset - 0.8) < 0.01
     assert any("the largest level plane is used instead" in note for note in notes)
+
+
+def test_the_rovers_own_hardware_in_the_self_mask_is_never_a_rock(tmp_path):
+    """Three rocks; the self mask ([camera] self_mask) covers the middle one as if it were a wheel: it is no
+    longer a target, the other two are found as before, and a note counts the masked pixels."""
+    import dataclasses
+
+    import cv2
+
+    rec, _, labels = build(three_rocks())
+    plain = segment_rocks(rec, disparity_noise_px=0)
+    assert sorted(best_label(r.mask, labels) for r in plain.rocks) == [1, 2, 3]
+    mask_path = tmp_path / "self_mask.png"
+    cv2.imwrite(str(mask_path), (255 * (labels == 2)).astype(np.uint8))
+    masked_rec = dataclasses.replace(rec, dataset=dataclasses.replace(rec.dataset, self_mask=mask_path))
+    seg = segment_rocks(masked_rec, disparity_noise_px=0)
+    assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 3]
+    assert not any((r.mask & (labels == 2)).any() for r in seg.rocks)
+    assert any("rover's own hardware" in note for note in seg.notes)
+
+
+def test_a_rock_beside_the_rovers_hardware_is_flagged_cut(tmp_path):
+    """The hardware hides part of a rock it stands in front of, as the image border does: the rock's size is a
+    lower bound (touches_border)."""
+    import dataclasses
+
+    import cv2
+
+    rec, _, labels = build(three_rocks())
+    rock = labels == 1
+    ys, xs = np.nonzero(rock)
+    hardware = np.zeros_like(rock)
+    hardware[:, : int(xs.min()) + (int(xs.max()) - int(xs.min())) // 3] = True  # covers the rock's left third
+    mask_path = tmp_path / "self_mask.png"
+    cv2.imwrite(str(mask_path), (255 * hardware).astype(np.uint8))
+    masked_rec = dataclasses.replace(rec, dataset=dataclasses.replace(rec.dataset, self_mask=mask_path))
+    seg = segment_rocks(masked_rec, disparity_noise_px=0)
+    found = [r for r in seg.rocks if best_label(r.mask, labels) == 1]
+    assert len(found) == 1 and found[0].touches_border
+    assert not (found[0].mask & hardware).any()

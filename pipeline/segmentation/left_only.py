@@ -34,6 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.segmentation.pixels import hardware_pixels
+
 _BOUNDARY_RUN = 9
 """The band ends, on each row, where a run of this many columns starts most of which match inside the right
 image: a lone pixel that happens to match inside does not end it. The band's edge is then median-filtered over
@@ -188,6 +190,9 @@ def find_left_only_rocks(rec, ground, rock_masks: list[np.ndarray], heights: np.
     if rec.disparity is None or rec.right is None or not rock_masks:
         return []
     band = stereo_band(rec.disparity)
+    hardware = hardware_pixels(rec)
+    if hardware is not None:
+        band &= ~hardware
     if not band.any():
         return []
     h, w = band.shape

@@ -35,7 +35,7 @@ from pipeline.segmentation.ground import GroundModel, fit_ground
 from pipeline.segmentation.growth import REFINE_RING, grow_by_piece, rock_pixels, snap_to_image_edges
 from pipeline.segmentation.left_only import LeftOnlyRock, find_left_only_rocks
 from pipeline.segmentation.notches import cut_at_notches
-from pipeline.segmentation.pixels import from_nearest
+from pipeline.segmentation.pixels import hardware_pixels, from_nearest
 from pipeline.segmentation.touching import merge_within_noise, split_by_height
 
 
@@ -79,12 +79,20 @@ class Segmentation:
     not ranged."""
 
 
+MAX_RANGE_X_REACH = 2.0
+"""`segment_rocks`' default range limit, in arm reaches: rocks farther than this are not looked for."""
+
+
 def _measurable_pixels(rec: Reconstruction, points: np.ndarray, ignore_outside_right: bool):
     """(depth, valid, unseen), each (H, W): the left camera's depth; the pixels with a finite point in front of
-    the camera, less the unseen ones; and `unseen`, the pixels whose match would lie outside the right image
-    (the band the right camera does not see; none unless `ignore_outside_right`)."""
+    the camera, less the unseen ones and the rover's own hardware (`hardware_pixels`); and `unseen`, the pixels
+    whose match would lie outside the right image (the band the right camera does not see; none unless
+    `ignore_outside_right`)."""
     depth = rec.points_camera[..., 2].astype(np.float64)
     valid = np.isfinite(points).all(axis=2) & (depth > 0)
+    hardware = hardware_pixels(rec)
+    if hardware is not None:
+        valid &= ~hardware
     unseen = np.zeros(valid.shape, dtype=bool)
     if ignore_outside_right and rec.right is not None and rec.disparity is not None \
             and rec.disparity.shape == valid.shape:
@@ -244,13 +252,16 @@ def segment_rocks(
     depth, valid, unseen = _measurable_pixels(rec, points, ignore_outside_right)
     if unseen.any():
         notes.append(f"{int(unseen.sum())} pixels whose match would lie outside the right image ignored")
+    hardware = hardware_pixels(rec)
+    if hardware is not None and hardware.any():
+        notes.append(f"{int(hardware.sum())} pixels of the rover's own hardware ([camera] self_mask) ignored")
     if rec.baseline_m and rec.intrinsics.fx > 0:
         sigma_z = np.where(valid, depth, 0.0) ** 2 * disparity_noise_px / (rec.intrinsics.fx * rec.baseline_m)
     else:
         sigma_z = np.zeros_like(depth)
     coarse = valid & (3 * sigma_z > max_height_threshold_m)
     if max_range_m is None and not camera_frame and rec.dataset.arm is not None:
-        max_range_m = 2 * rec.dataset.arm.reach_m
+        max_range_m = MAX_RANGE_X_REACH * rec.dataset.arm.reach_m
     far = np.zeros_like(valid)
     if max_range_m is not None:
         # the arm's range is horizontal (as its reach is); without an arm, the distance from the camera
@@ -395,8 +406,10 @@ def segment_rocks(
                            or (wx0 == 0 and piece[:, 0].any()) or (wx1 == w and piece[:, -1].any()))
             # Judged on the region before GrabCut, which may stop the edge a few pixels short of the band: the region
             # grew up to the last pixel with an estimate, so it is cut where it borders the band (1 px).
-            cut_by_view = bool(
-                (cv2.dilate(region.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & unseen[window]).any())
+            beside = cv2.dilate(region.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+            cut_by_view = bool((beside & unseen[window]).any())
+            # the rover's hardware in front of a rock hides part of it, as the image border does
+            touches = touches or bool(hardware is not None and (beside & hardware[window]).any())
             rows, cols = np.flatnonzero(piece.any(axis=1)), np.flatnonzero(piece.any(axis=0))  # after GrabCut
             full = np.zeros((h, w), dtype=bool)
             full[window] = piece

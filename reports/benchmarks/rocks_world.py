@@ -103,6 +103,9 @@ def _groups(rocks: list[dict]) -> dict:
     def where(test):
         return _group([r for r in rocks if test(r)])
 
+    # every group but the last is within the analysed range (segment_rocks' max_range_m: 2 x the reach); the
+    # rocks past it are never looked at, by design, and are counted apart
+    rocks, past = [r for r in rocks if not r["past_range"]], [r for r in rocks if r["past_range"]]
     groups = {"pooled": where(lambda r: True)}
     for family in FAMILIES:
         groups[f"family:{family}"] = where(lambda r, f=family: r["family"] == f)
@@ -113,11 +116,13 @@ def _groups(rocks: list[dict]) -> dict:
     # the issue's target groups: seen by both cameras; their sizing figures are read on the uncut rows
     groups["target:in_reach_both"] = where(lambda r: r["in_reach"] and r["both"])
     groups["target:beyond_both"] = where(lambda r: not r["in_reach"] and r["both"])
+    groups["range:past_analysed_range"] = _group(past)
     return groups
 
 
 def evaluate_half(datasets, *, true_disparity: bool) -> dict:
     from pipeline.measurement import evaluate_rendered
+    from pipeline.segmentation.segment import MAX_RANGE_X_REACH
 
     result = evaluate_rendered(datasets, true_disparity=true_disparity, min_visible_px=MIN_VISIBLE_PX)
     rows = {(r["scene"], r["truth_id"]): r for r in result["rows"]}
@@ -134,7 +139,8 @@ def evaluate_half(datasets, *, true_disparity: bool) -> dict:
             if rock["visible_pixels"] < MIN_VISIBLE_PX:
                 continue
             row = rows.get((dataset.name, rock_id))
-            rocks.append({"family": rock["family"], "in_reach": bool(rock["within_reach"]),
+            past = rock["distance_from_arm_cm"] > MAX_RANGE_X_REACH * 100 * dataset.arm.reach_m
+            rocks.append({"family": rock["family"], "in_reach": bool(rock["within_reach"]), "past_range": past,
                           "both": rock["right_visible_fraction"] >= BOTH_CAMERAS_MIN_FRACTION,
                           "found": rock_id not in missed, "found_ranged": row is not None, "row": row})
     for kind in kinds.values():
