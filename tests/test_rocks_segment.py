@@ -564,3 +564,44 @@ def test_a_rock_beside_the_rovers_hardware_is_flagged_cut(tmp_path):
     found = [r for r in seg.rocks if best_label(r.mask, labels) == 1]
     assert len(found) == 1 and found[0].touches_border
     assert not (found[0].mask & hardware).any()
+
+
+def _moved_to_height(rec, pixels, z):
+    """rec with the given ground pixels' points slid along their camera rays to arm-frame height z."""
+    import dataclasses
+
+    T = rec.T_arm_from_camera
+    centre = T[:3, 3]
+    arm = rec.points_arm().astype(np.float64)
+    t = (z - centre[2]) / (arm[pixels][:, 2] - centre[2])
+    arm[pixels] = centre + t[:, None] * (arm[pixels] - centre)
+    camera = (arm - T[:3, 3]) @ T[:3, :3]  # R^T (p - t), row-wise
+    points = rec.points_camera.copy()
+    points[pixels] = camera[pixels].astype(points.dtype)
+    return dataclasses.replace(rec, points_camera=points)
+
+
+def test_a_rim_at_the_edge_of_a_drop_is_not_a_rock():
+    """A tray's rim: a strip 3 cm above the ground along the edge where the ground drops 40 cm (the floor
+    beside the tray). It stands above the ground like a rock, but it borders the drop: not a rock. The three
+    rocks, away from the edge, are all still found."""
+    from test_rocks_synthetic import GROUND_Z
+
+    rec, _, labels = build(three_rocks())
+    h, w = labels.shape
+    columns = np.arange(w)[None, :].repeat(h, axis=0)
+    edge = int(0.85 * w)
+    ground = labels == 0
+    drop = ground & (columns >= edge)
+    strip = ground & (columns >= edge - 6) & (columns < edge)
+    y = rec.points_arm()[..., 1]
+    middle = float(np.median(y[strip]))
+    rim = strip & (np.abs(y - middle) < 0.06)  # a 12 cm piece of rim (a long low strip is a terrain swell)
+    assert not (labels[:, edge - 20:] > 0).any()  # the rocks are clear of the edge
+    rec = _moved_to_height(_moved_to_height(rec, drop, GROUND_Z - 0.4), rim, GROUND_Z + 0.03)
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 2, 3]
+    assert not any((r.mask & rim).any() for r in seg.rocks)
+    assert any("edge of a drop" in note for note in seg.notes)
+    kept = segment_rocks(rec, disparity_noise_px=0, max_ledge_fraction=1.0)  # the rule off: the rim is a 'rock'
+    assert any((r.mask & rim).sum() > 0.5 * r.mask.sum() for r in kept.rocks)

@@ -171,6 +171,8 @@ def segment_rocks(
     min_size_m: float = 0.05,
     min_height_ratio: float = 0.12,
     min_measured_fraction: float = 0.5,
+    ledge_drop_m: float = 0.05,
+    max_ledge_fraction: float = 0.25,
     grow_px: int = 25,
     ignore_outside_right: bool = True,
     refine_with_image: bool = True,
@@ -218,6 +220,9 @@ def segment_rocks(
         A region lower than this x its horizontal extent is a terrain swell, not a rock.
     min_measured_fraction : float
         A region with a smaller share of measured (not filled) disparities is an occlusion fill, not a rock.
+    ledge_drop_m, max_ledge_fraction : float
+        A region more than `max_ledge_fraction` of whose measured surroundings (a 3 px ring) lie over
+        `ledge_drop_m` below the ground is the edge of a drop (a tray's rim, a ledge), not a rock on the ground.
     grow_px : int
         How far (px, 4-neighbour steps) a core may grow into its base.
     ignore_outside_right : bool
@@ -292,6 +297,8 @@ def segment_rocks(
     with np.errstate(invalid="ignore"):
         strong = used & (heights > threshold)
         weak = used & (heights > low)
+        # measured only: the fill of an occlusion beside a tall rock takes the far ground's depth
+        below = used & (heights < -ledge_drop_m) & (rec.measured if rec.measured is not None else True)
 
     cut_right, cut_down = jump_cuts(depth, sigma_z, jump_m, jump_relative)
 
@@ -338,7 +345,7 @@ def segment_rocks(
 
     rocks: list[RockSegment] = []
     footprint = None  # built on first use (the free-space test reads the whole depth map once)
-    dropped_small = dropped_unmeasured = notch_splits = 0
+    dropped_small = dropped_unmeasured = dropped_ledges = notch_splits = 0
     first_pixel = []
     # Pixels without an estimate belong to no region, so the hole filling and GrabCut of two neighbouring rocks
     # could both take one: the first rock (in label order) keeps it.
@@ -390,6 +397,12 @@ def segment_rocks(
             if rock_measured is not None and rock_measured.mean() < min_measured_fraction:
                 dropped_unmeasured += 1
                 continue
+            if below[window].any():
+                ring = cv2.dilate(region.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool) & ~region
+                measured_ring = int((ring & used[window]).sum())
+                if measured_ring and (ring & below[window]).sum() > max_ledge_fraction * measured_ring:
+                    dropped_ledges += 1
+                    continue
             extent = np.ptp(ground.in_plane(rock_points), axis=0).max()
             if min_size_m > 0:
                 if footprint is None:
@@ -436,6 +449,9 @@ def segment_rocks(
         notes.append(f"{dropped_unmeasured} above-ground region(s) dropped: less than "
                      f"{100 * min_measured_fraction:.0f} % of their disparities measured (a hole filled from "
                      "its neighbours, such as an occlusion beside a rock, not a rock)")
+    if dropped_ledges:
+        notes.append(f"{dropped_ledges} above-ground region(s) dropped: at the edge of a drop of over "
+                     f"{100 * ledge_drop_m:.0f} cm below the ground (a tray's rim, a ledge), not rocks on it")
     order = np.argsort(first_pixel, kind="stable")
     rocks = [rocks[i] for i in order]
     for new_id, rock in enumerate(rocks, start=1):
