@@ -1,0 +1,180 @@
+"""Per-rock uncertainty: seeded draws of each rock's size, distance and orientation, and of its TIndex.
+
+Place in the flow: images -> reconstruction -> segmentation -> measurement -> TIndex -> reports. After
+`measure_targets` and the scoring, `rock_draws` gives each Target N joint draws of its fuzzy inputs and
+`tindex_draws` runs them through the vectorised fuzzy evaluator (all rocks, all draws in one call); the
+reports take the central 90 % intervals, p_touchable and p_rank1 from them. Model, calibration and figures:
+docs/notes/uncertainty.md.
+
+What one draw moves (all Gaussian, all from one seeded generator per rock):
+1. the rock's disparity by delta_d ~ N(0, k_d * sigma), sigma the median of the per-pixel sigma_d
+   (`pipeline.reconstruction.disparity_sigma`) over its mask and k_d the share of it that does not average
+   out over the rock (the errors are correlated). The rock's depth scales by s = (d + doffs) / (d + doffs +
+   delta_d): the centroid moves along its ray from the left camera, the point-cloud size by s^2;
+2. the mask boundary by b ~ N(0, boundary_px) px on every side: length and width each grow by 2 b pixels' footprint;
+3. what the two above do not cover (the hidden side's completion, the segmentation, the ground model):
+   residuals fitted on the tuning scenes: the size by a factor exp(N(0, size_log_sd)), the centroid by
+   N(0, distance_cm) along the line from the shoulder and N(0, lateral_cm) across it (horizontal), which moves
+   the orientation by about lateral / distance.
+The five-point size has its own: each of its five matches' disparity by N(0, its pixel's sigma_d), its four
+extreme pixels by N(0, boundary_px) along their axis, and its own residual factor exp(N(0, five_point_log_sd)).
+Every constant's provenance is in `UncertaintyModel`; N draws cost microseconds per rock (no re-sizing).
+"""
+from __future__ import annotations
+
+import warnings
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+DRAWS = 2000
+"""Draws per rock (the issue asks for at least 1,000)."""
+SEED = 22
+"""Base of every rock's generator: np.random.default_rng([SEED, crc32(dataset name), rock id])."""
+
+
+@dataclass(frozen=True)
+class UncertaintyModel:
+    """The constants of the draws (module docstring), fitted on the tuning half (docs/notes/uncertainty.md) by
+    `python -m reports.benchmarks.uncertainty calibrate`: k_d and the residuals so that the tuning half's 90 %
+    intervals cover 90 % of the truth; boundary_px fixed at one pixel (the issue's +-1 px)."""
+
+    rock_disparity_factor: float = 0.344
+    boundary_px: float = 1.0
+    size_log_sd: float = 0.075
+    five_point_log_sd: float = 0.17
+    distance_cm: float = 0.4
+    lateral_cm: float = 0.2
+
+
+@dataclass
+class RockDraws:
+    """N joint draws of one rock's fuzzy inputs (each (N,) float64): sizes cm^2, distance cm, orientation deg.
+    size_five_point_cm2 is None where the five-point method failed."""
+
+    size_cloud_cm2: np.ndarray
+    size_five_point_cm2: np.ndarray | None
+    distance_cm: np.ndarray
+    orientation_deg: np.ndarray
+
+
+def rock_rng(dataset_name: str, rock_id) -> np.random.Generator:
+    """The rock's own generator: the same dataset name and rock id give the same draws."""
+    return np.random.default_rng([SEED, zlib.crc32(str(dataset_name).encode()), zlib.crc32(str(rock_id).encode())])
+
+
+@dataclass
+class RockInputs:
+    """What the draws of one rock start from (`rock_inputs`): a few numbers, no images."""
+
+    disparity_px: float
+    """Median disparity + doffs over the mask (NaN: none)."""
+    sigma_px: float
+    """Median of sigma_d over the mask (the rock's disparity is a median too: a few wild pixels move neither)."""
+    pixel_cm: float
+    """One pixel's footprint at the rock's median depth (cm)."""
+    length_cm: float
+    width_cm: float
+    centroid_arm_m: np.ndarray
+    camera_arm_m: np.ndarray
+    five_disparities: np.ndarray | None = None
+    """(4,) P1..P4 disparity + doffs (px), None where the five-point method failed; with five_sigma_px (4,),
+    five_points_px (4, 2) and the camera (fx, fy, cx, cy, baseline_m) in five_camera."""
+    five_sigma_px: np.ndarray | None = None
+    five_points_px: np.ndarray | None = None
+    five_camera: tuple | None = None
+
+
+def rock_inputs(target, rec, sigma: np.ndarray) -> RockInputs:
+    """The ingredients of one Target's draws. target: a `pipeline.measurement.Target` with a finite arm-frame
+    centroid; rec: its Reconstruction (with an arm frame); sigma: (H, W) px, `disparity_sigma` of rec."""
+    d = rec.disparity[target.mask]
+    s_pix = sigma[target.mask]
+    finite = np.isfinite(d) & np.isfinite(s_pix)
+    z = rec.points_camera[..., 2][target.mask]
+    inputs = RockInputs(
+        disparity_px=float(np.median(d[finite])) + rec.doffs if finite.any() else float("nan"),
+        sigma_px=float(np.median(s_pix[finite])) if finite.any() else 1.0,
+        pixel_cm=100.0 * float(np.nanmedian(z)) / rec.intrinsics.fx if np.isfinite(z).any() else 0.0,
+        length_cm=float(target.length_cm), width_cm=float(target.width_cm),
+        centroid_arm_m=np.asarray(target.centroid_arm_m, dtype=np.float64),
+        camera_arm_m=np.asarray(rec.T_arm_from_camera, dtype=np.float64)[:3, 3])
+    five = target.five_point
+    if five is not None and five.disparities is not None and np.isfinite(five.disparities[:4]).all():
+        height, width = sigma.shape
+        at = np.rint(np.asarray(five.matched_px, dtype=np.float64)[:4]).astype(int)
+        s = sigma[np.clip(at[:, 1], 0, height - 1), np.clip(at[:, 0], 0, width - 1)]
+        K = rec.intrinsics
+        inputs.five_disparities = np.asarray(five.disparities[:4], dtype=np.float64) + rec.doffs
+        inputs.five_sigma_px = np.where(np.isfinite(s), s, inputs.sigma_px)
+        inputs.five_points_px = np.asarray(five.points_px, dtype=np.float64)[:4]
+        inputs.five_camera = (K.fx, K.fy, K.cx, K.cy, float(rec.baseline_m))
+    return inputs
+
+
+def rock_draws(inputs: RockInputs, rng: np.random.Generator, n: int = DRAWS,
+               model: UncertaintyModel = UncertaintyModel()) -> RockDraws:
+    """N joint draws of one rock's inputs (module docstring) from its `rock_inputs`; rng: `rock_rng`."""
+    delta = rng.standard_normal(n) * model.rock_disparity_factor * inputs.sigma_px
+    d_rock = inputs.disparity_px
+    scale = d_rock / np.maximum(d_rock + delta, 1e-3) if np.isfinite(d_rock) else np.ones(n)
+    boundary = rng.standard_normal(n) * model.boundary_px * inputs.pixel_cm
+    size = (np.maximum(inputs.length_cm + 2 * boundary, 0.0) * np.maximum(inputs.width_cm + 2 * boundary, 0.0)
+            * scale**2 * np.exp(rng.standard_normal(n) * model.size_log_sd))
+    centroid, camera = inputs.centroid_arm_m, inputs.camera_arm_m
+    points = camera + scale[:, None] * (centroid - camera)   # along the ray from the left camera
+    radial = centroid / max(np.linalg.norm(centroid), 1e-9)
+    across = np.array([centroid[1], -centroid[0], 0.0]) / max(np.hypot(centroid[0], centroid[1]), 1e-9)
+    points = points + np.outer(rng.standard_normal(n) * model.distance_cm / 100.0, radial) \
+        + np.outer(rng.standard_normal(n) * model.lateral_cm / 100.0, across)
+    distance = 100.0 * np.linalg.norm(points, axis=1)
+    orientation = np.degrees(np.arctan2(points[:, 0], points[:, 1]))
+    five = _five_point_draws(inputs, rng, n, model) if inputs.five_disparities is not None else None
+    return RockDraws(size_cloud_cm2=size, size_five_point_cm2=five, distance_cm=distance, orientation_deg=orientation)
+
+
+def _five_point_draws(inputs: RockInputs, rng: np.random.Generator, n: int, model: UncertaintyModel) -> np.ndarray:
+    """(N,) five-point sizes cm^2 from its four extreme matches' own uncertainty (module docstring)."""
+    disparities = inputs.five_disparities[None, :] + rng.standard_normal((n, 4)) * inputs.five_sigma_px[None, :]
+    uv = np.broadcast_to(inputs.five_points_px, (n, 4, 2)).copy()
+    shift = rng.standard_normal((n, 4)) * model.boundary_px
+    uv[:, :2, 1] += shift[:, :2]   # P1, P2: the top and bottom pixels move vertically
+    uv[:, 2:, 0] += shift[:, 2:]   # P3, P4: the left and right pixels move horizontally
+    fx, fy, cx, cy, baseline = inputs.five_camera
+    z = fx * baseline / np.maximum(disparities, 1e-3)
+    xyz = np.stack([(uv[..., 0] - cx) * z / fx, (uv[..., 1] - cy) * z / fy, z], axis=-1)
+    length = 100 * np.linalg.norm(xyz[:, 3] - xyz[:, 2], axis=1)
+    width = 100 * np.linalg.norm(xyz[:, 0] - xyz[:, 1], axis=1)
+    return length * width * np.exp(rng.standard_normal(n) * model.five_point_log_sd)
+
+
+def tindex_draws(system, sizes: np.ndarray, distances: np.ndarray, orientations: np.ndarray, svs: np.ndarray,
+                 reach_cm: float) -> np.ndarray:
+    """(R, N) TIndex % of R rocks' N draws in one vectorised call (`fuzzy.TouchabilitySystem.evaluate`).
+
+    sizes, distances, orientations: (R, N) cm^2, cm, deg; svs: (R,). A draw beyond the reach scores 0 (the
+    system's hard limit); inputs outside a universe are clipped, silently here (the point estimate's
+    scoring already notes it)."""
+    from fuzzy import FuzzyInputWarning
+
+    sv = np.broadcast_to(np.asarray(svs, dtype=np.float64)[:, None], np.shape(sizes))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FuzzyInputWarning)
+        return np.asarray(system.evaluate(np.maximum(sizes, 0.0), distances, orientations, sv, reach_cm=reach_cm))
+
+
+def decision_summary(tindex: np.ndarray, threshold: float) -> dict:
+    """From (R, N) TIndex draws: per rock `tindex_interval` [5 %, 95 %] quantiles, `p_touchable` (share of
+    draws above `threshold`, the paper's rule per draw) and `p_rank1` (share of draws in which the rock has the
+    highest TIndex; a tie goes to the earlier rock, as the ranking does). Lists of length R."""
+    tindex = np.asarray(tindex, dtype=np.float64)
+    low, high = np.quantile(tindex, [0.05, 0.95], axis=1)
+    first = np.argmax(tindex, axis=0)
+    return {"tindex_interval": np.stack([low, high], axis=1), "p_touchable": (tindex > threshold).mean(axis=1),
+            "p_rank1": np.bincount(first, minlength=len(tindex)) / tindex.shape[1]}
+
+
+def interval(values: np.ndarray) -> np.ndarray:
+    """The central 90 % of draws (N,) or (R, N): [5 %, 95 %] quantiles, (2,) or (R, 2)."""
+    return np.moveaxis(np.quantile(np.asarray(values, dtype=np.float64), [0.05, 0.95], axis=-1), 0, -1)
