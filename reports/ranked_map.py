@@ -7,7 +7,9 @@ workspace (an upright cylinder seen from above: a circle); and each rock as a ci
 rock's equal-area diameter (sqrt(4 size / pi), true scale, never drawn under 2 % of the view so small rocks
 stay visible), filled with its science value's colour from Table 2's bins, labelled with rank and TIndex
 (a label that would cover a better-ranked one moves to a free place around its circle). The touchable ones
-(TIndex above the threshold) get a ring.
+(TIndex above the threshold) get a ring. With the uncertainty fields (reports/uncertainty.py) a label also
+gives the TIndex's 90 % interval ("84.7% [78-90]") and a decision that is not solid (0.1 < p_touchable < 0.9)
+gets a dashed crimson ring.
 
 Input is the results.json dict (reports/results.py), so a map can be redrawn from a finished run. Part of the
 reports stage of the flow (images -> reconstruction -> segmentation -> measurement -> TIndex -> reports); see
@@ -19,6 +21,8 @@ import math
 from collections.abc import Mapping
 
 import numpy as np
+
+from reports.uncertainty import interval_label, solid
 
 # Table 2's science value bins. The paper writes "100-119" and ">120"; 120 itself goes to the top bin.
 SV_EDGES = (20, 40, 60, 80, 100, 120)
@@ -37,6 +41,7 @@ SECTORS = (
     (90, "very bad", "hotpink"),
 )
 TOUCHABLE_RING = "black"
+UNCERTAIN_RING = "crimson"
 MIN_DIAMETER_FRACTION = 0.02
 LEADING_RANKS = 10
 MAP_AXES = (0.07, 0.09, 0.74, 0.82)  # left, bottom, width, height (figure fractions) of a map's own figure
@@ -130,7 +135,10 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
         if target["touchable"]:
             ax.add_patch(Circle((x, y), radius * 1.45 + 0.004 * extent, fill=False, edgecolor=TOUCHABLE_RING,
                                 linewidth=2.2, zorder=6, gid=f"touchable-{target['id']}"))
-        text = f"#{target['rank']}  {target['tindex']:.1f}%"
+        if not solid(target):   # p_touchable between 0.1 and 0.9: a knife-edge decision
+            ax.add_patch(Circle((x, y), radius * 1.8 + 0.008 * extent, fill=False, edgecolor=UNCERTAIN_RING,
+                                linestyle="--", linewidth=1.4, zorder=6, gid=f"uncertain-{target['id']}"))
+        text = f"#{target['rank']}  {interval_label(target)}"
         leading = target["rank"] <= LEADING_RANKS  # crowded scenes: the leaders' labels stand out
         label = ax.text(x + radius * 1.5 + 0.01 * extent, y + radius * 0.3, text, fontsize=8 if leading else 6,
                         zorder=8 if leading else 7, gid=f"label-{target['id']}", color="k" if leading else "0.25",
@@ -168,6 +176,8 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
     sv_handles = [Patch(facecolor=c, edgecolor="k", label=f"SV {label}") for c, label in zip(colours, SV_LABELS)]
     marks = [Line2D([], [], marker="o", linestyle="", markerfacecolor="none", markeredgecolor=TOUCHABLE_RING,
                     markeredgewidth=2.2, markersize=12, label=f"touchable (> {threshold:g}%)"),
+             Patch(facecolor="none", edgecolor=UNCERTAIN_RING, linestyle="--", linewidth=1.4,
+                   label="not solid (0.1 < p_touchable < 0.9)"),
              Line2D([], [], color="0.2", linestyle="--", label=f"reach {reach_cm:g} cm" if reach_cm else "reach"),
              Line2D([], [], color="tab:blue", linestyle="-.", label="rigid workspace (MSL)")]
     legends = dict(fontsize=8, title_fontsize=8, frameon=False)

@@ -21,6 +21,12 @@ TABLE_COLUMNS = (
     ("distance_cm", "distance\n(cm)", "{:.1f}"), ("sv", "SV", "{:g}"), ("tindex", "TIndex\n(%)", "{:.1f}"),
     ("touchable", "touchable", "{}"), ("in_rigid_workspace", "in rigid\nworkspace", "{}"),
 )
+# The uncertainty columns (reports/uncertainty.py): the TIndex's central 90 %, p_touchable and p_rank1.
+UNCERTAINTY_TABLE_COLUMNS = (
+    ("tindex_interval", "TIndex 90 %\n(%)", "{:.0f}-{:.0f}"), ("p_touchable", "p\ntouchable", "{:.2f}"),
+    ("p_rank1", "p\nrank 1", "{:.2f}"),
+)
+TABLE_COLUMNS = TABLE_COLUMNS + UNCERTAINTY_TABLE_COLUMNS
 ROWS_PER_PAGE = 28
 NOTE_LINES_PER_PAGE = 70
 
@@ -82,6 +88,8 @@ def table_rows(results: Mapping) -> list[list[str]]:
                 row.append("yes" if value else "no")
             elif value is None:
                 row.append("-")
+            elif isinstance(value, (list, tuple)):   # an interval [low, high]
+                row.append(fmt.format(*value))
             else:
                 row.append(fmt.format(value))
         rows.append(row)

@@ -24,12 +24,17 @@
               "pixel_count",                                          # the rock's pixels in the left image
               "sv_source": "sv" | "descriptors" | "sv table" | "default",  # only in a dataset where descriptors
                                                   # (--sv-rules) or --sv-table gave some SV (reports/science_values.py)
+              "size_cm2_interval", "size_five_point_cm2_interval",  # [low, high] | null: the central 90 %
+              "distance_cm_interval", "orientation_deg_interval",   # (5 % and 95 % quantiles) of seeded draws
+              "tindex_interval",                                   # of the inputs (reports/uncertainty.py)
+              "p_touchable", "p_rank1",        # share of the draws with tindex > threshold / with the top tindex
               "truth": null | {"id", "area_cm2", "length_cm", "width_cm", "height_cm", "distance_cm",
                                "orientation_deg", "sv"}}]}          # rendered scenes: the matched truth rock
 ```
 Units: cm, cm^2, degrees, percent (tindex), metres for `centroid_arm_m` and `arm_reach_m`. Frames: the arm
 frame of datasets/README.md. `size_cm2` is the size the fuzzy system was given (`settings.sizing`). rank 1 is the
-most touchable; touchable means tindex > settings.threshold. A value that could not be measured is null.
+most touchable; touchable means tindex > settings.threshold (the paper's rule, on the point estimate; p_touchable
+says how solid that is). A value that could not be measured is null.
 No timestamps: the same inputs and settings give a byte-identical file (run times go to timings.json).
 
 What the reports stage of the flow (images -> reconstruction -> segmentation -> measurement -> TIndex ->
@@ -120,6 +125,7 @@ def validate(results: Mapping) -> None:
             # tindex is rounded for the file; touchable was decided on the unrounded value.
             if target["touchable"] != (target["tindex"] > threshold) and abs(target["tindex"] - threshold) > 0.01:
                 problems.append(f"{where}.touchable disagrees with tindex {target['tindex']} > {threshold}")
+        _check_uncertainty(target, where, problems)
         if _finite(target["size_cm2"]):
             method = target.get("size_method", settings.get("sizing"))
             chosen = target["size_cloud_cm2"] if method == "cloud" else target["size_five_point_cm2"]
@@ -145,6 +151,20 @@ def validate(results: Mapping) -> None:
             problems.append("rank order does not follow tindex (rank 1 must have the highest)")
     if problems:
         raise ResultsSchemaError(f"{results.get('dataset', '?')}: results.json: " + "; ".join(problems))
+
+
+def _check_uncertainty(target: Mapping, where: str, problems: list[str]) -> None:
+    """The optional uncertainty fields: intervals [low <= high] or null, probabilities in 0..1."""
+    for name in ("size_cm2_interval", "size_five_point_cm2_interval", "distance_cm_interval",
+                 "orientation_deg_interval", "tindex_interval"):
+        bounds = target.get(name)
+        if bounds is not None and not (isinstance(bounds, list) and len(bounds) == 2 and all(map(_finite, bounds))
+                                       and bounds[0] <= bounds[1]):
+            problems.append(f"{where}.{name} must be [low, high] with low <= high, or null")
+    for name in ("p_touchable", "p_rank1"):
+        value = target.get(name)
+        if value is not None and not (_finite(value) and 0.0 <= value <= 1.0):
+            problems.append(f"{where}.{name} must be a probability in 0..1, or null")
 
 
 def _finite(value) -> bool:

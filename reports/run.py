@@ -97,7 +97,7 @@ def code_fingerprint() -> str:
     files = [p for package in ("datasets", "pipeline", "fuzzy") for p in sorted((_ROOT / package).rglob("*.py"))]
     files += sorted((_ROOT / "fuzzy").glob("*.toml"))
     files += [_ROOT / "reports" / name
-              for name in ("run.py", "results.py", "ranked_map.py", "report_pdf.py", "ply.py")]
+              for name in ("run.py", "results.py", "ranked_map.py", "report_pdf.py", "ply.py", "uncertainty.py")]
     for path in files:
         if path.is_file():
             digest.update(path.relative_to(_ROOT).as_posix().encode())
@@ -141,6 +141,12 @@ def _run_loaded(dataset, out_dir: Path, settings: dict, stage: "_Stages") -> dic
         apply_rock_table(targets, sv_rocks)
     stage("score")
     results = build_results(dataset, reconstruction, segmentation, targets, settings)
+    stage("uncertainty")
+    from reports.uncertainty import add_uncertainty
+
+    rules = settings.get("rules")
+    add_uncertainty(results, dataset, reconstruction, targets, settings,
+                    scoring_system(rules, rules_record(rules)["sha256"] if rules else None))
     validate(results)
     stage("write")
     write_outputs(out_dir, results, reconstruction, segmentation, targets, stage, rules=settings.get("rules"))

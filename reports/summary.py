@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from reports.atomic import atomic_path, write_text
+from reports.uncertainty import CSV_COLUMNS as UNCERTAINTY_CSV_COLUMNS
+from reports.uncertainty import csv_fields as uncertainty_csv_fields
 
 CSV_COLUMNS = (
     "dataset", "status", "error", "approximate", "id", "rank", "tindex", "touchable", "in_rigid_workspace", "reason",
@@ -28,7 +30,7 @@ CSV_COLUMNS = (
     "x_m", "y_m", "z_m", "u", "v", "pixel_count", "touches_border",
     "truth_id", "truth_area_cm2", "truth_length_cm", "truth_width_cm", "truth_height_cm", "truth_distance_cm",
     "truth_orientation_deg",
-)
+) + UNCERTAINTY_CSV_COLUMNS
 PAPER_TABLES = {"table1.csv": ("Table 1 / Table 3 (simulation)", 230.0), "table4.csv": ("Table 4 (Schunk arm)", 100.0)}
 _ROOT = Path(__file__).resolve().parents[1]
 
@@ -59,7 +61,8 @@ def target_rows(loaded) -> list[dict]:
                    "approximate": results["approximate"], "x_m": x, "y_m": y, "z_m": z, "u": u, "v": v,
                    **{k: target.get(k) for k in CSV_COLUMNS if k in target},
                    **{f"truth_{k}": truth.get(k) for k in ("id", "area_cm2", "length_cm", "width_cm", "height_cm",
-                                                            "distance_cm", "orientation_deg")}}
+                                                            "distance_cm", "orientation_deg")},
+                   **uncertainty_csv_fields(target)}
             rows.append(row)
     return rows
 
