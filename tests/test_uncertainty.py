@@ -173,3 +173,15 @@ def test_outputs_show_the_intervals(scene_run, tmp_path):
     row = dict(zip(header.split(","), first.split(",")))
     assert {"tindex_low", "tindex_high", "p_touchable", "p_rank1", "size_cm2_low"} <= set(CSV_COLUMNS)
     assert float(row["tindex_low"]) == low and float(row["p_touchable"]) == 0.5
+
+
+def test_results_checker_rejects_a_reversed_interval_and_a_probability_above_one(scene_run):
+    from reports.results import ResultsSchemaError, validate
+
+    results = json.loads(json.dumps(scene_run[4]))
+    target = results["targets"][0]
+    target.update(tindex_interval=[60.0, 40.0], p_touchable=1.5)
+    with pytest.raises(ResultsSchemaError, match=r"tindex_interval must be \[low, high\].*p_touchable must be a"):
+        validate(results)
+    target.update(tindex_interval=[40.0, 60.0], p_touchable=0.5, p_rank1=None)
+    validate(results)

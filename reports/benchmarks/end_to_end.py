@@ -22,7 +22,8 @@ and whether both wrote byte-identical results.json files.
 
 Targets (issue 24; 2 cores): whole run <= 6x plain SGBM and to the map <= 4x on the 15-rock 1024x768 scene;
 growth at most linear in rocks and pixels; peak memory <= 1 GiB at 1280x960; 2 workers >= 1.8x 1 worker.
-Kept from issue 6: to_map_s <= 2 s on bench-stereo-a. Figures and history: docs/notes/end-to-end.md.
+Kept from issue 6: to_map_s <= 2 s on bench-stereo-a. Issue 22: `uncertainty_share`, the "uncertainty" stage's
+seconds over the rest of the same run, <= 10 % on every scene. Figures and history: docs/notes/end-to-end.md.
 """
 from __future__ import annotations
 
@@ -49,7 +50,7 @@ SCENES = {
     "rocks-15-1280x960": dict(seed=2415, rocks=15, width=1280, height=960),
 }
 TARGETS = {"whole_x_sgbm": 6.0, "to_map_x_sgbm": 4.0, "peak_rss_mib_1280x960": 1024.0, "speedup_2_workers": 1.8,
-           "to_map_s_bench_stereo_a": 2.0}
+           "to_map_s_bench_stereo_a": 2.0, "uncertainty_share_max": 0.10}
 
 _CHILD = r"""
 import json, pathlib, sys, time
@@ -155,6 +156,9 @@ def measure_scene(folder: Path, out: Path, repeats: int = REPEATS, code: Path = 
         "plain_sgbm_cpu_s": round(best["sgbm_cpu_s"], 3), "whole_cpu_s": round(best["whole_cpu_s"], 3),
         "whole_cpu_x_sgbm_cpu": round(best["whole_cpu_s"] / best["sgbm_cpu_s"], 2),
         "stages_s": best["stages_s"],
+        # issue 22: the uncertainty stage (sigma_d, the draws, their TIndex) over the rest of the same run
+        "uncertainty_share": round(best["stages_s"].get("uncertainty", 0.0)
+                                   / max(best["whole_s"] - best["stages_s"].get("uncertainty", 0.0), 1e-9), 4),
         "stages_x_sgbm": {k: round(v / sgbm, 2) for k, v in best["stages_s"].items()},
         "cold_s": round(raw["cold_s"], 3), "peak_rss_mib": round(raw["peak_rss_mib"], 1),
         "warm_runs_whole_s": [round(run["whole_s"], 3) for run in raw["runs"]],
@@ -222,6 +226,8 @@ def run(code: Path = ROOT) -> dict:
             "peak_rss_1280x960": big["peak_rss_mib"] <= TARGETS["peak_rss_mib_1280x960"],
             "speedup_2_workers": batched["speedup_2_vs_1_workers"] >= TARGETS["speedup_2_workers"],
             "to_map_s_bench_stereo_a": bench["to_map_s"] <= TARGETS["to_map_s_bench_stereo_a"],
+            "uncertainty_share_every_scene": all(m["uncertainty_share"] <= TARGETS["uncertainty_share_max"]
+                                                 for m in measured.values()),
         },
         "load_average_1min_after": round(os.getloadavg()[0], 2),  # other work on the machine skews every figure
     }
