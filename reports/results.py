@@ -24,9 +24,8 @@
               "pixel_count",                                          # the rock's pixels in the left image
               "sv_source": "sv" | "descriptors" | "sv table" | "default",  # only in a dataset where descriptors
                                                   # (--sv-rules) or --sv-table gave some SV (reports/science_values.py)
-              "size_cm2_interval", "size_five_point_cm2_interval",  # [low, high] | null: the central 90 %
-              "distance_cm_interval", "orientation_deg_interval",   # (5 % and 95 % quantiles) of seeded draws
-              "tindex_interval",                                   # of the inputs (reports/uncertainty.py)
+              "size_cm2_interval", "size_five_point_cm2_interval", "distance_cm_interval",  # [low, high] | null:
+              "orientation_deg_interval", "height_cm_interval", "tindex_interval",  # 5 %, 95 % quantiles of draws
               "p_touchable", "p_rank1",        # share of the draws with tindex > threshold / with the top tindex
               "truth": null | {"id", "area_cm2", "length_cm", "width_cm", "height_cm", "distance_cm",
                                "orientation_deg", "sv"}}]}          # rendered scenes: the matched truth rock
@@ -156,7 +155,7 @@ def validate(results: Mapping) -> None:
 def _check_uncertainty(target: Mapping, where: str, problems: list[str]) -> None:
     """The optional uncertainty fields: intervals [low <= high] or null, probabilities in 0..1."""
     for name in ("size_cm2_interval", "size_five_point_cm2_interval", "distance_cm_interval",
-                 "orientation_deg_interval", "tindex_interval"):
+                 "orientation_deg_interval", "height_cm_interval", "tindex_interval"):
         bounds = target.get(name)
         if bounds is not None and not (isinstance(bounds, list) and len(bounds) == 2 and all(map(_finite, bounds))
                                        and bounds[0] <= bounds[1]):

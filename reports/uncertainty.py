@@ -13,7 +13,7 @@ import numpy as np
 from reports.results import clean_number
 
 INTERVAL_FIELDS = ("size_cm2_interval", "size_five_point_cm2_interval", "distance_cm_interval",
-                   "orientation_deg_interval", "tindex_interval")
+                   "orientation_deg_interval", "height_cm_interval", "tindex_interval")
 UNCERTAINTY_FIELDS = (*INTERVAL_FIELDS, "p_touchable", "p_rank1")
 SOLID = (0.1, 0.9)
 """A decision is solid when p_touchable is at most 0.1 or at least 0.9; between, the map draws a dashed ring."""
@@ -58,6 +58,7 @@ def add_uncertainty(results: dict, dataset, reconstruction, targets, settings: d
                                                else interval(draw.size_five_point_cm2)),
             distance_cm_interval=_pair(interval(distances[i])),
             orientation_deg_interval=_pair(interval(orientations[i])),
+            height_cm_interval=_pair(None if not np.isfinite(draw.height_cm).all() else interval(draw.height_cm)),
             tindex_interval=_pair(summary["tindex_interval"][i]),
             p_touchable=clean_number(summary["p_touchable"][i], 4),
             p_rank1=clean_number(summary["p_rank1"][i], 4))

@@ -139,6 +139,7 @@ def test_run_adds_the_fields_deterministically_and_keeps_every_other_value(scene
         low, high = after["tindex_interval"]
         assert 0.0 <= low <= high <= 100.0
         assert after["size_cm2_interval"][0] < after["size_cm2"] < after["size_cm2_interval"][1]
+        assert after["height_cm_interval"][0] <= after["height_cm"] <= after["height_cm_interval"][1]
         assert after["touchable"] == (after["tindex"] > settings["threshold"])   # the paper's rule
     assert sum(t["p_rank1"] for t in first["targets"]) == pytest.approx(1.0, abs=1e-3)
 

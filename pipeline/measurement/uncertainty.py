@@ -16,6 +16,7 @@ What one draw moves (all Gaussian, all from one seeded generator per rock):
    residuals fitted on the tuning scenes: the size by a factor exp(N(0, size_log_sd)), the centroid by
    N(0, distance_cm) along the line from the shoulder and N(0, lateral_cm) across it (horizontal), which moves
    the orientation by about lateral / distance.
+The height scales with the depth and has its own residual factor exp(N(0, height_log_sd)), drawn last.
 The five-point size has its own: each of its five matches' disparity by N(0, its pixel's sigma_d), its four
 extreme pixels by N(0, boundary_px) along their axis, and its own residual factor exp(N(0, five_point_log_sd)).
 Every constant's provenance is in `UncertaintyModel`; N draws cost microseconds per rock (no re-sizing).
@@ -46,17 +47,19 @@ class UncertaintyModel:
     five_point_log_sd: float = 0.17
     distance_cm: float = 0.4
     lateral_cm: float = 0.2
+    height_log_sd: float = 0.02
 
 
 @dataclass
 class RockDraws:
-    """N joint draws of one rock's fuzzy inputs (each (N,) float64): sizes cm^2, distance cm, orientation deg.
-    size_five_point_cm2 is None where the five-point method failed."""
+    """N joint draws of one rock's fuzzy inputs (each (N,) float64): sizes cm^2, distance cm, orientation deg,
+    and its height cm (not a fuzzy input). size_five_point_cm2 is None where the five-point method failed."""
 
     size_cloud_cm2: np.ndarray
     size_five_point_cm2: np.ndarray | None
     distance_cm: np.ndarray
     orientation_deg: np.ndarray
+    height_cm: np.ndarray | None = None
 
 
 def rock_rng(dataset_name: str, rock_id) -> np.random.Generator:
@@ -78,6 +81,8 @@ class RockInputs:
     width_cm: float
     centroid_arm_m: np.ndarray
     camera_arm_m: np.ndarray
+    height_cm: float = float("nan")
+    """The point cloud's height (cm; NaN: none)."""
     five_disparities: np.ndarray | None = None
     """(4,) P1..P4 disparity + doffs (px), None where the five-point method failed; with five_sigma_px (4,),
     five_points_px (4, 2) and the camera (fx, fy, cx, cy, baseline_m) in five_camera."""
@@ -97,7 +102,7 @@ def rock_inputs(target, rec, sigma: np.ndarray) -> RockInputs:
         disparity_px=float(np.median(d[finite])) + rec.doffs if finite.any() else float("nan"),
         sigma_px=float(np.median(s_pix[finite])) if finite.any() else 1.0,
         pixel_cm=100.0 * float(np.nanmedian(z)) / rec.intrinsics.fx if np.isfinite(z).any() else 0.0,
-        length_cm=float(target.length_cm), width_cm=float(target.width_cm),
+        length_cm=float(target.length_cm), width_cm=float(target.width_cm), height_cm=float(target.height_cm),
         centroid_arm_m=np.asarray(target.centroid_arm_m, dtype=np.float64),
         camera_arm_m=np.asarray(rec.T_arm_from_camera, dtype=np.float64)[:3, 3])
     five = target.five_point
@@ -131,7 +136,10 @@ def rock_draws(inputs: RockInputs, rng: np.random.Generator, n: int = DRAWS,
     distance = 100.0 * np.linalg.norm(points, axis=1)
     orientation = np.degrees(np.arctan2(points[:, 0], points[:, 1]))
     five = _five_point_draws(inputs, rng, n, model) if inputs.five_disparities is not None else None
-    return RockDraws(size_cloud_cm2=size, size_five_point_cm2=five, distance_cm=distance, orientation_deg=orientation)
+    # drawn last, so that adding it left every earlier draw (and the constants fitted on them) as it was
+    height = inputs.height_cm * scale * np.exp(rng.standard_normal(n) * model.height_log_sd)
+    return RockDraws(size_cloud_cm2=size, size_five_point_cm2=five, distance_cm=distance, orientation_deg=orientation,
+                     height_cm=height)
 
 
 def _five_point_draws(inputs: RockInputs, rng: np.random.Generator, n: int, model: UncertaintyModel) -> np.ndarray:

@@ -8,8 +8,8 @@ prints them. The CHECKING half (held-out seeds 113, 114, 213, 214, 313, 314, 413
 as reports/benchmarks/rocks.py renders its held-out scenes) is what `run` (the bench) reports:
 - the calibration curve: quantiles of |disparity error| / sigma_d over every pixel with an estimate, beside the
   half-normal's (1.0 at 68.27 %, 1.645 at 90 %);
-- coverage of each 90 % interval (size by the point cloud and by the five-point method, distance, orientation;
-  TIndex against the TIndex the fuzzy system gives on the true inputs) and its median width, over the matched
+- coverage of each 90 % interval (size by the point cloud and by the five-point method, distance, orientation,
+  height; TIndex against the TIndex the fuzzy system gives on the true inputs) and its median width, over the matched
   rocks in reach (true distance <= reach) that are not cut (seen by both cameras, inside the image);
 - the Brier score of p_touchable against the true-input decision (true TIndex > 80), beside the 0/1 decision's.
 Targets (issue 22): every coverage in 85..95 %, Brier(p_touchable) < Brier(0/1). The time the step adds to a
@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[2]
 TUNING_SEEDS = (111, 112, 211, 212, 311, 312, 411, 412)
 CHECKING_SEEDS = (113, 114, 213, 214, 313, 314, 413, 414)
 THRESHOLD = 80.0
-QUANTITIES = ("size_cloud", "size_five_point", "distance", "orientation")
+QUANTITIES = ("size_cloud", "size_five_point", "distance", "orientation", "height")
 
 
 def held_out_scenes(seeds, root: Path) -> list:
@@ -102,9 +102,11 @@ def rock_rows(scenes, table=None) -> list[dict]:
                 "reach_cm": scene["reach_cm"], "sv": float(target.sv), "truth_sv": float(truth.sv),
                 "cut": bool(target.touches_border),
                 "measured": {"size_cloud": target.size_cloud_cm2, "size_five_point": target.size_five_point_cm2,
-                             "distance": target.distance_cm, "orientation": target.orientation_deg},
+                             "distance": target.distance_cm, "orientation": target.orientation_deg,
+                             "height": target.height_cm},
                 "truth": {"size_cloud": 1e4 * truth.footprint_area_m2, "size_five_point": 1e4 * truth.footprint_area_m2,
-                          "distance": distance_cm(c), "orientation": orientation_deg(c)},
+                          "distance": distance_cm(c), "orientation": orientation_deg(c),
+                          "height": 100 * truth.height_m},
                 "rock_disparity_error_px": float(np.nanmedian(d_error)) if np.isfinite(d_error).any() else np.nan,
             })
     return rows
@@ -119,7 +121,7 @@ def evaluated(rows, model=None, n: int = 1000) -> list[dict]:
     for row in rows:
         draws = rock_draws(row["inputs"], rock_rng(row["scene"], row["id"]), n, model)
         values = {"size_cloud": draws.size_cloud_cm2, "size_five_point": draws.size_five_point_cm2,
-                  "distance": draws.distance_cm, "orientation": draws.orientation_deg}
+                  "distance": draws.distance_cm, "orientation": draws.orientation_deg, "height": draws.height_cm}
         out.append({**row, "draws": values,
                     "intervals": {k: (interval(v) if v is not None else None) for k, v in values.items()}})
     return out
@@ -189,11 +191,12 @@ def calibrate(rows_scenes, n: int = 1000) -> dict:
     z = [abs(r["rock_disparity_error_px"]) / r["inputs"].sigma_px for r in rows
          if np.isfinite(r["rock_disparity_error_px"])]
     model = UncertaintyModel(rock_disparity_factor=round(float(np.percentile(z, 68.27)), 3), size_log_sd=0.0,
-                             five_point_log_sd=0.0, distance_cm=0.0, lateral_cm=0.0)
+                             five_point_log_sd=0.0, distance_cm=0.0, lateral_cm=0.0, height_log_sd=0.0)
     grids = {"size_log_sd": ("size_cloud", np.arange(0, 0.8, 0.005)),
              "five_point_log_sd": ("size_five_point", np.arange(0, 1.5, 0.01)),
              "distance_cm": ("distance", np.arange(0, 15, 0.1)),
-             "lateral_cm": ("orientation", np.arange(0, 10, 0.05))}
+             "lateral_cm": ("orientation", np.arange(0, 10, 0.05)),
+             "height_log_sd": ("height", np.arange(0, 1.0, 0.005))}
     for field, (quantity, grid) in grids.items():
         for value in grid:
             trial = dataclasses.replace(model, **{field: round(float(value), 3)})
