@@ -18,4 +18,5 @@ TOPICS: dict[str, str] = {
     "rocks": "rocks",
     "rocks_world": "rocks_world",
     "pds": "pds",
+    "uncertainty": "uncertainty",
 }
