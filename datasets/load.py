@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from datasets.errors import DatasetError
-from datasets.model import MAX_MEGAPIXELS, ArmConfig, Dataset, Intrinsics, ScienceEntry, TruthRock
+from datasets.model import (MAX_MEGAPIXELS, ArmConfig, Dataset, InstrumentConfig, Intrinsics, ScienceEntry,
+                            TruthRock)
 from datasets.pfm import read_pfm_size
 
 KINDS = ("stereo", "colmap", "pds")
@@ -360,7 +361,23 @@ def _arm(reader: _Reader) -> ArmConfig | None:
     T_camera = reader.transform(arm, "arm", "T_arm_from_camera", required=True)
     T_world = reader.transform(arm, "arm", "T_arm_from_world", required=False)
     ground_z = reader.number(arm, "arm", "ground_z_m", required=False)
-    return ArmConfig(reach_m=reach, T_arm_from_camera=T_camera, T_arm_from_world=T_world, ground_z_m=ground_z)
+    model = reader.string(arm, "arm", "model", required=False)
+    if model is not None and not re.fullmatch(r"[A-Za-z0-9_-]{1,64}", model):
+        raise reader.error("arm.model", f"must be an arm model's name (letters, digits, '_', '-'), got {model!r}")
+    return ArmConfig(reach_m=reach, T_arm_from_camera=T_camera, T_arm_from_world=T_world, ground_z_m=ground_z,
+                     model=model)
+
+
+def _instrument(reader: _Reader) -> InstrumentConfig:
+    """[instrument] (optional): contact_diameter_m, max_tilt_deg, max_roughness_mm, each positive."""
+    section = reader.section("instrument", required=False)
+    default = InstrumentConfig()
+    values = {key: reader.number(section, "instrument", key, required=False, default=getattr(default, key),
+                                 positive=True)
+              for key in ("contact_diameter_m", "max_tilt_deg", "max_roughness_mm")}
+    if values["max_tilt_deg"] >= 90.0:
+        raise reader.error("instrument.max_tilt_deg", f"must be below 90, got {values['max_tilt_deg']!r}")
+    return InstrumentConfig(**values)
 
 
 def _truth_rocks(path: Path, image_size: tuple[int, int]) -> tuple[TruthRock, ...]:
@@ -467,7 +484,8 @@ def load(path: str | Path, *, max_megapixels: float = MAX_MEGAPIXELS) -> Dataset
         raise reader.error("kind", f"unknown kind {kind!r} (expected one of {', '.join(KINDS)})")
     camera = reader.section("camera", required=True)
     truth_section = reader.section("truth", required=False)
-    extra = {k: v for k, v in reader.table.items() if k not in ("name", "kind", "camera", "stereo", "arm", "science")}
+    extra = {k: v for k, v in reader.table.items()
+             if k not in ("name", "kind", "camera", "stereo", "arm", "science", "instrument")}
 
     fields: dict[str, Any] = {}
     if kind == "stereo":
@@ -558,7 +576,7 @@ def load(path: str | Path, *, max_megapixels: float = MAX_MEGAPIXELS) -> Dataset
             check_image_header(truth_images[field], f"truth.{key}", max_megapixels)
     return Dataset(
         name=name, kind=kind, root=root, intrinsics=intrinsics, image_size=image_size,
-        arm=arm, science=_science(reader, image_size),
+        arm=arm, instrument=_instrument(reader), science=_science(reader, image_size),
         truth=_truth_rocks(truth_file, image_size) if truth_file is not None else None, truth_file=truth_file,
         **truth_images, bounding_box_world_m=bounding_box, extra=extra, **fields,
     )

@@ -42,6 +42,23 @@ class ArmConfig:
     """The support surface's z in the arm frame (metres; negative: below the shoulder), as a rover knows it from
     its wheels' contact plane; None when not given. The ground model looks for a level surface at this height
     before it falls back to the largest level plane in view."""
+    model: str | None = None
+    """[arm] model: the name of an arm model the pipeline ships (pipeline/measurement/arms/<name>.toml) for the
+    placement check; None: the pipeline picks one by reach. Read here as a plain name, looked up there."""
+
+
+@dataclass(frozen=True)
+class InstrumentConfig:
+    """The contact instrument ([instrument] of dataset.toml): its plate's diameter and what it tolerates."""
+
+    contact_diameter_m: float = 0.045
+    max_tilt_deg: float = 20.0
+    """Largest angle of the contact patch's normal from the local vertical."""
+    max_roughness_mm: float = 5.0
+    """Largest RMS distance of the patch's points from its plane."""
+
+    def within(self, tilt_deg: float, roughness_mm: float) -> bool:
+        return tilt_deg <= self.max_tilt_deg and roughness_mm <= self.max_roughness_mm
 
 
 @dataclass(frozen=True)
@@ -122,6 +139,8 @@ class Dataset:
     # both
     arm: ArmConfig | None = None
     """None: reconstruct and segment, score nothing."""
+    instrument: InstrumentConfig = field(default_factory=InstrumentConfig)
+    """[instrument] (defaults when the section is absent)."""
     science: tuple[ScienceEntry, ...] = ()
     truth: tuple[TruthRock, ...] | None = None
     labels: Path | None = None

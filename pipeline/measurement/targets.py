@@ -11,7 +11,8 @@ For each RockSegment (ids kept from `segment_rocks`: 1..n in raster order of eac
 - the centroid used for distance and orientation is the point-cloud one (the volume centroid of the exposed
   rock); the five-point centroid (triangulated C0) is kept beside it for the comparison study;
 - SV from the [[science]] pixels (`pipeline.measurement.science`), others `default_sv`;
-- the rigid-workspace flag from the fuzzy package's cylinder, standing on the ground found under its axis.
+- the rigid-workspace flag from the fuzzy package's cylinder, standing on the ground found under its axis;
+- the placement check (`pipeline.measurement.placement`): contact patch, the arm model's reach, clearance.
 
 Nothing here raises for a scene's content: no rocks, a rock filling the view, rocks out of reach, a science
 pixel on the ground, a failed five-point match all give valid output and a note (on the Target, or on the
@@ -65,6 +66,10 @@ class Target:
     """Wall seconds the point-cloud sizing (`cloud_size`, with its pixel size) of this rock took."""
     sv_source: str = "default"
     """Where sv came from: "sv", "descriptors", "sv table" (pipeline.measurement.science) or "default"."""
+    placement: object = None
+    """pipeline.measurement.placement.Placement (contact patch, arm pose, clearance); None: not checked."""
+    seconds_placement: float = float("nan")
+    """Wall seconds of this rock's placement check (not in results.json)."""
 
 
 class TargetList(list):
@@ -98,7 +103,8 @@ def _cylinder_on_the_ground(segmentation: Segmentation):
     return dataclasses.replace(default, base_z_m=z if z is not None else 0.0)
 
 
-def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv: float = 0.0) -> TargetList:
+def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv: float = 0.0,
+                    placement: bool = True) -> TargetList:
     """One Target per segmented rock, with both sizes, the arm geometry and the SV (see the module docstring).
 
     Parameters
@@ -112,6 +118,8 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
         ground model's frame, the ground model, the frame's name, the scene's notes and the left-only rocks.
     default_sv : float, optional
         The SV of a rock that holds no [[science]] pixel.
+    placement : bool, optional
+        Run the placement check (`pipeline.measurement.placement.place_targets`) on each target (with [arm]).
 
     Returns
     -------
@@ -121,7 +129,8 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
         arm frame, metres; `distance_cm`, `orientation_deg` (degrees, + to the right of ahead) from it;
         `size_five_point_cm2` and `size_cloud_cm2`, `length_cm`, `width_cm`, `height_cm` (the point cloud's);
         `sv`; `in_rigid_workspace`; the five-point centroid's distance and orientation beside;
-        `seconds_five_point`, `seconds_cloud`: the wall time of each rock's two sizings. Without an
+        `seconds_five_point`, `seconds_cloud`: the wall time of each rock's two sizings; `placement` and
+        `seconds_placement` (None and NaN without an [arm] or with placement=False). Without an
         [arm] the centroid, distance and orientation are NaN and `in_rigid_workspace` None; without a stereo
         pair the five-point size is NaN. `.notes`: the segmentation's notes and this stage's, for the scene;
         `.left_only`: the segmentation's rocks only the left camera sees (not Targets).
@@ -201,5 +210,9 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
         ))
     if reach_cm is not None and targets and all(t.beyond_reach for t in targets):
         notes.append(f"every rock is beyond the arm's reach ({reach_cm:.0f} cm)")
+    if placement and has_arm and rec.dataset.arm is not None:
+        from pipeline.measurement.placement import place_targets
+
+        notes += place_targets(rec, segmentation, targets)
     targets.notes = notes
     return targets

@@ -1,0 +1,164 @@
+"""The contact patch: where on a rock the instrument's contact plate can sit, and how flat that place is.
+
+Place in the flow: images -> reconstruction -> segmentation -> measurement -> TIndex -> reports; the placement
+step (`pipeline.measurement.placement`) runs `best_patch` on each target's points before the arm's reach and
+clearance. Figures against the rendered truth: docs/notes/placement.md.
+
+Candidates: the rock's points (arm frame, metres) are binned on a grid of half the contact diameter across the
+local vertical (the ground model's normal under the rock); each cell's highest point is a candidate centre, the
+`max_candidates` highest kept. Each candidate's patch is the points within the contact radius of its centre:
+- plane: least squares; for the `refine` best candidates by that fit, then iteratively reweighted (Tukey's biweight on the residuals, scale 4.685 x the MAD
+  of the residuals, floor 0.5 mm): a mismatched pixel or a step at the rim does not tilt it;
+- tilt: the normal's angle from the local vertical (degrees); roughness: RMS and max |residual| of every patch
+  point to that plane (mm);
+- coverage: the share of the disc (cells of a quarter radius in the plane) that holds a point.
+The best patch is covered (coverage >= `min_coverage`), then, first, within both limits (tilt, RMS roughness),
+then by the least of tilt / max_tilt + roughness / max_roughness + depth below the rock's top / diameter.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from datasets.model import InstrumentConfig
+
+
+MIN_COVERAGE = 0.7
+"""A patch is covered when its points fill this share of the disc (cells of a quarter radius)."""
+Instrument = InstrumentConfig
+"""The instrument's contact plate and its limits ([instrument] of dataset.toml, datasets.InstrumentConfig)."""
+
+
+@dataclass(frozen=True)
+class Patch:
+    """One candidate contact patch (arm frame, metres; angles in degrees; roughness in mm)."""
+
+    centre: np.ndarray
+    """(3,) the fitted plane's point under the patch points' centroid: where the plate's centre touches."""
+    normal: np.ndarray
+    """(3,) unit, pointing away from the rock (the local vertical's side)."""
+    tilt_deg: float
+    roughness_rms_mm: float
+    roughness_max_mm: float
+    coverage: float
+    """0..1 of the disc holding points."""
+    points: int
+    depth_m: float
+    """How far the centre lies below the rock's highest point, along the local vertical."""
+    seed: np.ndarray | None = None
+    """(3,) the candidate point the patch's ball is centred on."""
+
+    def within(self, instrument: Instrument) -> bool:
+        return instrument.within(self.tilt_deg, self.roughness_rms_mm)
+
+
+def fit_plane(points: np.ndarray, iterations: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Robust plane of points (N >= 3, 3): (centre (3,), unit normal (3,), residuals (N,) m, signed).
+
+    Least squares (the weighted scatter matrix's least eigenvector), then `iterations` rounds of Tukey biweight weights
+    on the residuals (see the module docstring); the normal's sign is not fixed here."""
+    points = np.asarray(points, dtype=np.float64)
+    weights = np.ones(len(points))
+    for _ in range(iterations + 1):
+        w = weights / weights.sum()
+        centre = w @ points
+        centred = points - centre
+        _, vectors = np.linalg.eigh((centred * w[:, None]).T @ centred)   # 3x3 weighted scatter
+        normal = vectors[:, 0]
+        residuals = centred @ normal
+        scale = max(4.685 * 1.4826 * np.median(np.abs(residuals - np.median(residuals))), 5e-4)
+        r = residuals / scale
+        weights = np.where(np.abs(r) < 1.0, (1.0 - r * r) ** 2, 0.0)
+        if weights.sum() < 3:
+            break
+    return centre, normal, residuals
+
+
+_DISC = (np.arange(-4, 4) + 0.5) ** 2
+_DISC_CELLS = (_DISC[:, None] + _DISC[None, :]) <= 16.0   # the 8 x 8 cells (quarter radius) inside the disc
+
+
+def _coverage(offsets: np.ndarray, normal: np.ndarray, radius: float) -> float:
+    """Share of the disc (radius, centred at 0, across `normal`) whose cells of radius / 4 hold an offset."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(normal, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(normal, e1)
+    ij = np.floor(np.stack([offsets @ e1, offsets @ e2], 1) / (radius / 4.0)).astype(int) + 4
+    ij = ij[((ij >= 0) & (ij < 8)).all(axis=1)]
+    held = np.zeros((8, 8), dtype=bool)
+    held[ij[:, 0], ij[:, 1]] = True
+    return float((held & _DISC_CELLS).sum() / _DISC_CELLS.sum())
+
+
+def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: Instrument,
+                      max_candidates: int = 48, refine: int = 6, min_coverage: float = MIN_COVERAGE) -> list[Patch]:
+    """The candidate patches of one rock (see the module docstring), highest first.
+
+    points_arm (N, 3) metres; vertical (3,) unit, the local up. Every candidate gets a plain least-squares
+    plane; the `refine` best of them by `best_patch`'s order are fitted again robustly. Returns [] when the
+    rock has fewer than 10 points."""
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
+    points = points[np.isfinite(points).all(axis=1)]
+    if len(points) < 10:
+        return []
+    vertical = np.asarray(vertical, dtype=np.float64) / np.linalg.norm(vertical)
+    radius = instrument.contact_diameter_m / 2.0
+    heights = points @ vertical
+    top = float(heights.max())
+    helper = np.array([1.0, 0.0, 0.0]) if abs(vertical[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(vertical, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(vertical, e1)
+    cells = np.floor(np.stack([points @ e1, points @ e2], 1) / radius).astype(np.int64)
+    order = np.lexsort((-heights, cells[:, 1], cells[:, 0]))   # per cell, its highest point first
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = np.any(cells[order[1:]] != cells[order[:-1]], axis=1)
+    centres = order[first]
+    centres = centres[np.argsort(-heights[centres], kind="stable")][:max_candidates]
+    tree = cKDTree(points)
+    patches, members = [], []
+    for index in centres:
+        near = np.asarray(tree.query_ball_point(points[index], radius), dtype=np.int64)
+        if len(near) < 6:
+            continue
+        patches.append(_patch(points[near], points[index], vertical, radius, top, iterations=0))
+        members.append(near)
+    # the robust fit for the few best by the plain fit's figures (a robust fit of every candidate costs 5x)
+    order = sorted(range(len(patches)), key=lambda i: _rank(patches[i], instrument, min_coverage))
+    for i in order[:refine]:
+        patches[i] = _patch(points[members[i]], patches[i].seed, vertical, radius, top)
+    return patches
+
+
+def _patch(patch_points: np.ndarray, seed: np.ndarray, vertical: np.ndarray, radius: float, top: float,
+           iterations: int = 4) -> Patch:
+    centre, normal, residuals = fit_plane(patch_points, iterations=iterations)
+    if normal @ vertical < 0:
+        normal = -normal
+    return Patch(
+        centre=centre, normal=normal, tilt_deg=float(np.degrees(np.arccos(np.clip(normal @ vertical, -1.0, 1.0)))),
+        roughness_rms_mm=float(1e3 * np.sqrt(np.mean(residuals**2))),
+        roughness_max_mm=float(1e3 * np.abs(residuals).max()),
+        coverage=_coverage(patch_points - seed, normal, radius), points=len(patch_points),
+        depth_m=top - float(centre @ vertical), seed=seed)
+
+
+def _rank(patch: Patch, instrument: Instrument, min_coverage: float) -> tuple:
+    return (patch.coverage < min_coverage, not patch.within(instrument), patch_score(patch, instrument))
+
+
+def patch_score(patch: Patch, instrument: Instrument) -> float:
+    """Lower is better: tilt / max_tilt + RMS roughness / max_roughness + depth below the top / diameter."""
+    return (patch.tilt_deg / instrument.max_tilt_deg + patch.roughness_rms_mm / instrument.max_roughness_mm
+            + patch.depth_m / instrument.contact_diameter_m)
+
+
+def best_patch(patches: list[Patch], instrument: Instrument, min_coverage: float = MIN_COVERAGE) -> Patch | None:
+    """The best covered patch (module docstring); None when no patch covers min_coverage of the disc."""
+    if not any(p.coverage >= min_coverage for p in patches):
+        return None
+    return min(patches, key=lambda p: _rank(p, instrument, min_coverage))

@@ -1,0 +1,140 @@
+"""Placement: can the instrument be put on the target? Contact patch, then the arm's reach, then clearance.
+
+Place in the flow: images -> reconstruction -> segmentation -> measurement -> TIndex -> reports; `measure_targets`
+calls `place_targets` last, and reports/ writes each target's `placement` (reports/results.py) and `placeable`
+(touchable and feasible). Figures and what was tried: docs/notes/placement.md.
+
+Per target, in order, stopping at the first failure (that is the `reason`):
+1. the best contact patch on the rock's points (`contact.best_patch`): "no patch" (none covers the disc),
+   "too tilted", "too rough" (`[instrument]` limits);
+2. inverse kinematics of the dataset's arm model (`arm.inverse`) for the instrument's face at the patch centre
+   pointing against the patch normal: "out of reach", "joint limit";
+3. the clearance of each solution (`clearance.pose_clearance`); the one with the most is kept: "collision"
+   when even that one is below 0.
+The arm model: dataset.toml `[arm] model = NAME` (a shipped arms/NAME.toml); without one, "msl_like" for an arm
+reach of 1.6 m or more, else "generic_5dof" (the rigs the rendered scenes use), and the scene's notes say so.
+The local vertical is the ground model's normal under the rock (+Z when the ground found is tilted).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.measurement.arm import ArmModel, ArmPose, arm_model, forward, inverse
+from pipeline.measurement.clearance import SceneCloud, pose_clearance
+from pipeline.measurement.contact import Instrument, Patch, best_patch, candidate_patches
+
+STANDOFF_M = 0.02
+"""The approach cylinder stops this far above the contact plane: the plate's own patch, whose points lie up to
+the patch's max residual above that plane, is not an obstacle (a patch passing the roughness limit has them
+within a few mm)."""
+REASONS = ("no patch", "too tilted", "too rough", "out of reach", "joint limit", "collision")
+
+
+@dataclass
+class Placement:
+    """The placement check of one target (arm frame, metres, radians; see the module docstring)."""
+
+    feasible: bool
+    reason: str | None
+    """None when feasible, else one of REASONS."""
+    patch: Patch | None = None
+    joints_rad: np.ndarray | None = None
+    """(5,) the solution kept (the most clearance); None before inverse kinematics succeeded."""
+    pose: ArmPose | None = None
+    solutions: int = 0
+    """Inverse-kinematics solutions within the joint limits."""
+    clearance_m: float | None = None
+    obstacle: int | None = None
+    """What the least clearance is to: a rock id, 0 the ground."""
+    part: str | None = None
+    """Which capsule: "upper arm", "forearm", "turret", "instrument"."""
+
+
+def model_for(dataset) -> tuple[ArmModel, str | None]:
+    """The dataset's arm model ([arm] model, else chosen by reach) and a note when chosen; DatasetError naming
+    dataset.toml's arm.model when no shipped model has that name."""
+    from datasets.errors import DatasetError
+
+    arm = dataset.arm
+    name = getattr(arm, "model", None)
+    note = None
+    if name is None:
+        name = "msl_like" if arm.reach_m >= 1.6 else "generic_5dof"
+        note = f"placement: no [arm] model given; the approximate {name!r} arm model was used (by reach)"
+    try:
+        return arm_model(name), note
+    except KeyError as error:
+        raise DatasetError(dataset.toml_path, "arm.model", str(error.args[0])) from None
+
+
+def capsules(model: ArmModel, pose: ArmPose, contact: np.ndarray, normal: np.ndarray,
+             instrument: Instrument) -> list[tuple[str, np.ndarray, np.ndarray, float]]:
+    """The arm's capsules in a pose: [(part, a (3,), b (3,), radius m)], the approach cylinder last."""
+    radius = instrument.contact_diameter_m / 2 + model.instrument_margin_m
+    start = contact + (STANDOFF_M + radius) * normal
+    end = contact + max(model.tool_length_m, STANDOFF_M + radius) * normal
+    upper, fore, turret = model.radii_m
+    return [("upper arm", pose.shoulder, pose.elbow, upper), ("forearm", pose.elbow, pose.wrist, fore),
+            ("turret", pose.wrist, pose.turret, turret), ("instrument", start, end, radius)]
+
+
+def place(points_arm: np.ndarray, vertical: np.ndarray, model: ArmModel, instrument: Instrument,
+          scene: "SceneCloud | callable") -> Placement:
+    """The placement check of one rock's points (N, 3) arm frame with the local vertical (3,).
+
+    scene: a SceneCloud or a function returning one (built only when a target gets as far as clearance)."""
+    patch = best_patch(candidate_patches(points_arm, vertical, instrument), instrument)
+    if patch is None:
+        return Placement(False, "no patch")
+    if patch.tilt_deg > instrument.max_tilt_deg:
+        return Placement(False, "too tilted", patch)
+    if patch.roughness_rms_mm > instrument.max_roughness_mm:
+        return Placement(False, "too rough", patch)
+    ik = inverse(model, patch.centre, -patch.normal)
+    if ik.reason is not None:
+        return Placement(False, ik.reason, patch)
+    cloud = scene() if callable(scene) else scene
+    best = None
+    for joints in ik.solutions:
+        pose = forward(model, joints)
+        clearance = pose_clearance(cloud, capsules(model, pose, patch.centre, patch.normal, instrument))
+        if best is None or clearance.clearance_m > best[0].clearance_m:
+            best = (clearance, joints, pose)
+    clearance, joints, pose = best
+    feasible = clearance.clearance_m >= 0.0
+    return Placement(feasible, None if feasible else "collision", patch, joints_rad=joints, pose=pose,
+                     solutions=len(ik.solutions), clearance_m=clearance.clearance_m, obstacle=clearance.obstacle,
+                     part=clearance.part)
+
+
+def place_targets(rec, segmentation, targets) -> list[str]:
+    """Set `placement` on each Target (pipeline.measurement.targets) from the segmentation's rock of the same
+    id; returns the scene's notes. rec: the Reconstruction (its cloud and dataset's [arm], [instrument])."""
+    dataset = rec.dataset
+    model, note = model_for(dataset)
+    instrument = getattr(dataset, "instrument", None) or Instrument()
+    rocks = {rock.id: rock for rock in segmentation.rocks}
+    ground = segmentation.ground
+    built: list[SceneCloud] = []
+
+    def scene() -> SceneCloud:
+        if not built:
+            points, _ = rec.cloud_arrays()
+            built.append(SceneCloud.build(points, [(r.id, r.points_arm) for r in segmentation.rocks],
+                                          radius_m=model.reach_m + 0.5))
+        return built[0]
+
+    for target in targets:
+        rock = rocks.get(target.id)
+        if rock is None:
+            continue
+        points = np.asarray(rock.points_arm, dtype=np.float64)
+        centre = np.nanmean(points, axis=0) if len(points) else np.zeros(3)
+        vertical = np.array([0.0, 0.0, 1.0]) if ground.tilted else ground.local_normal(centre)
+        started = time.perf_counter()
+        target.placement = place(points, vertical, model, instrument, scene)
+        target.seconds_placement = time.perf_counter() - started
+    return [note] if note else []
