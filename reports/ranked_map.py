@@ -7,7 +7,8 @@ workspace (an upright cylinder seen from above: a circle); and each rock as a ci
 rock's equal-area diameter (sqrt(4 size / pi), true scale, never drawn under 2 % of the view so small rocks
 stay visible), filled with its science value's colour from Table 2's bins, labelled with rank and TIndex
 (a label that would cover a better-ranked one moves to a free place around its circle). The touchable ones
-(TIndex above the threshold) get a ring.
+(TIndex above the threshold) get a ring. With the placement check, each contact point is an x and a feasible
+placement a star, filled when the target is also touchable (reports/placement.py).
 
 Input is the results.json dict (reports/results.py), so a map can be redrawn from a finished run. Part of the
 reports stage of the flow (images -> reconstruction -> segmentation -> measurement -> TIndex -> reports); see
@@ -19,6 +20,8 @@ import math
 from collections.abc import Mapping
 
 import numpy as np
+
+from reports.placement import draw_placement_marks
 
 # Table 2's science value bins. The paper writes "100-119" and ">120"; 120 itself goes to the top bin.
 SV_EDGES = (20, 40, 60, 80, 100, 120)
@@ -170,6 +173,7 @@ def draw_ranked_map(results: Mapping, ax=None, *, workspace: tuple[float, float,
                     markeredgewidth=2.2, markersize=12, label=f"touchable (> {threshold:g}%)"),
              Line2D([], [], color="0.2", linestyle="--", label=f"reach {reach_cm:g} cm" if reach_cm else "reach"),
              Line2D([], [], color="tab:blue", linestyle="-.", label="rigid workspace (MSL)")]
+    marks += draw_placement_marks(ax, results)   # contact points and feasible placements (reports/placement.py)
     legends = dict(fontsize=8, title_fontsize=8, frameon=False)
     if own_figure:  # figure legends in the margin right of the axes
         fig.legend(handles=sv_handles + marks, loc="upper right", bbox_to_anchor=(0.995, 0.995),

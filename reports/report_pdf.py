@@ -2,7 +2,8 @@
 
 Pages: (1) the left image with each rock's outline, its five stereo-matched points P1..P4 and centroid C0 (the
 paper's Figure 2) and its rank; (2) the ranked map (reports/ranked_map.py, the paper's Figure 12); (3) the
-table of targets, like the paper's Tables 3 and 4; (4) the membership functions of the fuzzy system in use (one page per variable, distance scaled to the
+table of targets, like the paper's Tables 3 and 4; (3b) with an [arm], the placement page (contact patches on
+the image, the arm's pose in side views: reports/placement.py); (4) the membership functions of the fuzzy system in use (one page per variable, distance scaled to the
 dataset's reach); (5) settings, notes and versions.
 
 The last step of the flow (images -> reconstruction -> segmentation -> measurement -> TIndex -> reports) for one
@@ -181,9 +182,10 @@ def _membership_pixels(reach_cm: float, rules: str | None = None) -> tuple:
 
 
 def write_report(destination, results: Mapping, image: np.ndarray | None, overlays: Sequence[Mapping],
-                 membership=membership_figures, ranked_map=None) -> None:
+                 membership=membership_figures, ranked_map=None, extra_pages: Sequence = ()) -> None:
     """Write report.pdf atomically. `membership(results)` returns the membership-function figures (a list);
-    `ranked_map`: the map's figure already drawn for ranked_map.png (`save_ranked_map`), else drawn here."""
+    `ranked_map`: the map's figure already drawn for ranked_map.png (`save_ranked_map`), else drawn here;
+    `extra_pages`: figures put after the table (the placement page, reports/placement.py)."""
     from matplotlib.backends.backend_pdf import PdfPages
     from matplotlib.figure import Figure  # not pyplot: no global state, safe in threads (Dask workers)
 
@@ -213,6 +215,8 @@ def write_report(destination, results: Mapping, image: np.ndarray | None, overla
                 draw_table(fig, results, page, f"{name}: targets, sized by {settings.get('sizing', '?')}, "
                                                f"touchable above {settings.get('threshold', 80):g}%{suffix}")
                 _save(pdf, fig)
+            for page in extra_pages:
+                _save(pdf, page)
             figures = list(membership(results)) if membership is not None else []
             for figure in figures:
                 _save(pdf, figure)

@@ -96,8 +96,9 @@ def code_fingerprint() -> str:
     digest = hashlib.sha256()
     files = [p for package in ("datasets", "pipeline", "fuzzy") for p in sorted((_ROOT / package).rglob("*.py"))]
     files += sorted((_ROOT / "fuzzy").glob("*.toml"))
+    files += sorted((_ROOT / "pipeline" / "measurement" / "arms").glob("*.toml"))   # the placement's arm models
     files += [_ROOT / "reports" / name
-              for name in ("run.py", "results.py", "ranked_map.py", "report_pdf.py", "ply.py")]
+              for name in ("run.py", "results.py", "ranked_map.py", "report_pdf.py", "ply.py", "placement.py")]
     for path in files:
         if path.is_file():
             digest.update(path.relative_to(_ROOT).as_posix().encode())
@@ -154,7 +155,8 @@ def _run_loaded(dataset, out_dir: Path, settings: dict, stage: "_Stages") -> dic
 def rock_seconds(targets) -> dict:
     """{rock id: {"five-point": s, "cloud": s}}: each rock's sizing time by method (timings.json; None = not run)."""
     return {str(_id(t)): {"five-point": clean_number(getattr(t, "seconds_five_point", None), 6),
-                          "cloud": clean_number(getattr(t, "seconds_cloud", None), 6)} for t in targets}
+                          "cloud": clean_number(getattr(t, "seconds_cloud", None), 6),
+                          "placement": clean_number(getattr(t, "seconds_placement", None), 6)} for t in targets}
 
 
 def build_results(dataset, reconstruction, segmentation, targets, settings: dict) -> dict:
@@ -181,6 +183,9 @@ def build_results(dataset, reconstruction, segmentation, targets, settings: dict
     }
     if dataset.arm is None or not targets:
         return results
+    from reports.placement import add_placement, arm_record
+
+    results["arm_model"] = arm_record(dataset, results["notes"])
     truth = _truth_matcher(dataset, targets)
     pairs = [(_target_record(target, settings["sizing"]), target) for target in targets]
     from reports.science_values import keep_sv_source
@@ -189,17 +194,19 @@ def build_results(dataset, reconstruction, segmentation, targets, settings: dict
     unsizable = [record["id"] for record, _ in pairs if record["size_cm2"] is None]
     if unsizable:
         results["notes"].append(f"rocks {unsizable} could not be sized by either method and are not scored")
-    records = []
+    records, scored_targets = [], []
     for record, target in pairs:
         if record["size_cm2"] is not None:
             record["truth"] = truth(target)
             records.append(record)
+            scored_targets.append(target)
     if not records:
         return results
     scores = score_targets(records, reach_cm=100.0 * dataset.arm.reach_m, threshold=float(settings["threshold"]),
                            rules=settings.get("rules"))
-    for record, (tindex, rank, touchable, reason) in zip(records, scores):
+    for (record, (tindex, rank, touchable, reason)), target in zip(zip(records, scores), scored_targets):
         record.update(tindex=clean_number(tindex, 3), rank=int(rank), touchable=bool(touchable), reason=reason)
+        add_placement(record, target)
     results["targets"] = sorted(records, key=lambda r: r["rank"])
     if getattr(dataset, "pds", None) is not None:   # kind "pds": the rover's frame as well
         from reports.pds_results import add_rover_frame
@@ -387,8 +394,16 @@ def write_outputs(out_dir: Path, results: dict, reconstruction, segmentation, ta
         stage("report")
     from reports.report_pdf import membership_figures
 
+    from reports.placement import placement_figure
+
+    placement_page = None
+    if results.get("arm_model") and reconstruction.T_arm_from_camera is not None:
+        placement_page = placement_figure(
+            results, reconstruction.left, reconstruction.T_arm_from_camera, reconstruction.intrinsics.K,
+            reconstruction.cloud_arrays()[0][::7], reconstruction.dataset.instrument.contact_diameter_m)
     write_report(out_dir / "report.pdf", results, reconstruction.left, _overlays(results, segmentation, targets),
-                 membership=functools.partial(membership_figures, rules=rules), ranked_map=ranked_map)
+                 membership=functools.partial(membership_figures, rules=rules), ranked_map=ranked_map,
+                 extra_pages=[placement_page] if placement_page is not None else [])
 
 
 def _overlays(results: dict, segmentation, targets) -> list[dict]:

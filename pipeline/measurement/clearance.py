@@ -8,7 +8,7 @@ The scene is the reconstruction's cloud in the arm frame (metres), every point w
 lie within 1 cm of it) or 0, the ground. The arm is a set of capsules (segment + radius): upper arm, forearm,
 turret (wrist -> turret centre), and the approach cylinder of the instrument along the patch normal, from
 `standoff_m` above the contact to the turret centre (a capsule whose near cap stops `standoff_m` short of
-the contact plane). A capsule's clearance is the least distance from a point to its segment minus its radius:
+the contact plane; the patch's own points, within the plate's radius and below `standoff_m`, do not count). A capsule's clearance is the least distance from a point to its segment minus its radius:
 the segment is sampled every `step`; a point within D of the segment is within sqrt(D^2 + step^2/4) of a
 sample, so the balls of radius (least sample distance + step / 2) around the samples hold the nearest point.
 Clearance < 0 is a collision. The rover's body is not in the cloud and is not checked.
@@ -82,19 +82,31 @@ def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     return np.linalg.norm(points - (a + s[:, None] * ab), axis=1)
 
 
-def capsule_clearance(scene: SceneCloud, a, b, radius: float, step: float = 0.02,
-                      exact_within_m: float = 0.05) -> tuple[float, int | None]:
-    """(least distance of a scene point to the segment a-b (3,) minus radius, m; that point's index).
+def capsule_clearance(scene: SceneCloud, a, b, radius: float, step: float = 0.02, exact_within_m: float = 0.05,
+                      ignore=None) -> tuple[float, int | None]:
+    """(least distance of a scene point to the segment a-b (3,) minus radius, m; that point's index or None).
 
     Exact when the nearest point lies within exact_within_m of the segment (the balls of the module docstring,
     around the samples that can hold it); beyond, the least sample-to-point distance, at most step / 2 more
-    than the exact one (a far link's clearance needs no millimetres, and its balls would hold most points)."""
+    than the exact one (a far link's clearance needs no millimetres, and its balls would hold most points).
+    ignore: a function of points (K, 3) -> (K,) bool, True for points that do not count (the contact patch
+    under the instrument); then only points within radius + exact_within_m are searched, and a capsule with
+    none there gets that bound less step / 2 (index None)."""
     if scene.tree is None:
         return float("inf"), None
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     count = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
     samples = a + np.linspace(0.0, 1.0, count)[:, None] * (b - a)
     spacing = np.linalg.norm(b - a) / (count - 1)
+    if ignore is not None:
+        near = scene.tree.query_ball_point(samples, radius + exact_within_m)
+        found = np.unique(np.concatenate([np.asarray(n, dtype=np.int64) for n in near]))
+        found = found[~ignore(scene.points[found])] if len(found) else found
+        if not len(found):
+            return exact_within_m - spacing / 2, None
+        distance = _segment_distance(scene.points[found], a, b)
+        best = int(np.argmin(distance))
+        return float(distance[best]) - radius, int(found[best])
     nearest, index = scene.tree.query(samples)
     least = int(np.argmin(nearest))
     if nearest[least] > exact_within_m:
@@ -108,11 +120,12 @@ def capsule_clearance(scene: SceneCloud, a, b, radius: float, step: float = 0.02
     return float(distance[best]) - radius, int(found[best])
 
 
-def pose_clearance(scene: SceneCloud, capsules: list[tuple[str, np.ndarray, np.ndarray, float]]) -> Clearance:
-    """The least clearance over capsules [(part name, a (3,), b (3,), radius m)]."""
+def pose_clearance(scene: SceneCloud, capsules: list[tuple], ignore=None) -> Clearance:
+    """The least clearance over capsules [(part name, a (3,), b (3,), radius m)]; `ignore` (capsule_clearance)
+    applies to the last one (the instrument's approach)."""
     best, part_name, point = float("inf"), "", None
-    for part, a, b, radius in capsules:
-        value, index = capsule_clearance(scene, a, b, radius)
+    for number, (part, a, b, radius) in enumerate(capsules):
+        value, index = capsule_clearance(scene, a, b, radius, ignore=ignore if number == len(capsules) - 1 else None)
         if value < best:
             best, part_name, point = value, part, index
     return Clearance(best, part_name, scene.owner(point) if point is not None else None)

@@ -60,19 +60,35 @@ def fit_plane(points: np.ndarray, iterations: int = 4) -> tuple[np.ndarray, np.n
     on the residuals (see the module docstring); the normal's sign is not fixed here."""
     points = np.asarray(points, dtype=np.float64)
     weights = np.ones(len(points))
-    for _ in range(iterations + 1):
+    for round_ in range(iterations + 1):
         w = weights / weights.sum()
         centre = w @ points
         centred = points - centre
         _, vectors = np.linalg.eigh((centred * w[:, None]).T @ centred)   # 3x3 weighted scatter
         normal = vectors[:, 0]
         residuals = centred @ normal
+        if round_ == iterations:
+            break
         scale = max(4.685 * 1.4826 * np.median(np.abs(residuals - np.median(residuals))), 5e-4)
         r = residuals / scale
-        weights = np.where(np.abs(r) < 1.0, (1.0 - r * r) ** 2, 0.0)
-        if weights.sum() < 3:
+        next_weights = np.where(np.abs(r) < 1.0, (1.0 - r * r) ** 2, 0.0)
+        if next_weights.sum() < 3:
             break
+        weights = next_weights
     return centre, normal, residuals
+
+
+def plane_basis(normal) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (3,) across a unit normal (3,), orthogonal to it and to each other."""
+    n0, n1, n2 = (float(v) for v in normal)
+    if abs(n0) < 0.9:   # normal x (1, 0, 0)
+        a = (0.0, n2, -n1)
+    else:               # normal x (0, 1, 0)
+        a = (-n2, 0.0, n0)
+    length = (a[0] ** 2 + a[1] ** 2 + a[2] ** 2) ** 0.5
+    e1 = (a[0] / length, a[1] / length, a[2] / length)
+    e2 = (n1 * e1[2] - n2 * e1[1], n2 * e1[0] - n0 * e1[2], n0 * e1[1] - n1 * e1[0])
+    return np.array(e1), np.array(e2)
 
 
 _DISC = (np.arange(-4, 4) + 0.5) ** 2
@@ -81,10 +97,7 @@ _DISC_CELLS = (_DISC[:, None] + _DISC[None, :]) <= 16.0   # the 8 x 8 cells (qua
 
 def _coverage(offsets: np.ndarray, normal: np.ndarray, radius: float) -> float:
     """Share of the disc (radius, centred at 0, across `normal`) whose cells of radius / 4 hold an offset."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(normal, helper)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(normal, e1)
+    e1, e2 = plane_basis(normal)
     ij = np.floor(np.stack([offsets @ e1, offsets @ e2], 1) / (radius / 4.0)).astype(int) + 4
     ij = ij[((ij >= 0) & (ij < 8)).all(axis=1)]
     held = np.zeros((8, 8), dtype=bool)
@@ -109,10 +122,7 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
     radius = instrument.contact_diameter_m / 2.0
     heights = points @ vertical
     top = float(heights.max())
-    helper = np.array([1.0, 0.0, 0.0]) if abs(vertical[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(vertical, helper)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(vertical, e1)
+    e1, e2 = plane_basis(vertical)
     cells = np.floor(np.stack([points @ e1, points @ e2], 1) / radius).astype(np.int64)
     order = np.lexsort((-heights, cells[:, 1], cells[:, 0]))   # per cell, its highest point first
     first = np.ones(len(order), dtype=bool)

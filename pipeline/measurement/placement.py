@@ -12,7 +12,8 @@ Per target, in order, stopping at the first failure (that is the `reason`):
 3. the clearance of each solution (`clearance.pose_clearance`); the one with the most is kept: "collision"
    when even that one is below 0.
 The arm model: dataset.toml `[arm] model = NAME` (a shipped arms/NAME.toml); without one, "msl_like" for an arm
-reach of 1.6 m or more, else "generic_5dof" (the rigs the rendered scenes use), and the scene's notes say so.
+reach of 1.6 m or more, else "generic_5dof" (the rigs the rendered scenes use); results.json's `arm_model`
+says which and how it was chosen.
 The local vertical is the ground model's normal under the rock (+Z when the ground found is tilted).
 """
 from __future__ import annotations
@@ -27,9 +28,8 @@ from pipeline.measurement.clearance import SceneCloud, pose_clearance
 from pipeline.measurement.contact import Instrument, Patch, best_patch, candidate_patches
 
 STANDOFF_M = 0.02
-"""The approach cylinder stops this far above the contact plane: the plate's own patch, whose points lie up to
-the patch's max residual above that plane, is not an obstacle (a patch passing the roughness limit has them
-within a few mm)."""
+"""The approach cylinder stops this far above the contact plane, and the points under the plate (within its
+radius, below this height: the patch, up to its max residual above its plane) are not obstacles."""
 REASONS = ("no patch", "too tilted", "too rough", "out of reach", "joint limit", "collision")
 
 
@@ -97,10 +97,19 @@ def place(points_arm: np.ndarray, vertical: np.ndarray, model: ArmModel, instrum
     if ik.reason is not None:
         return Placement(False, ik.reason, patch)
     cloud = scene() if callable(scene) else scene
+    plate = instrument.contact_diameter_m / 2 + model.instrument_margin_m
+
+    def under_the_plate(points: np.ndarray) -> np.ndarray:   # the patch itself: the plate sits on it
+        offsets = points - patch.centre
+        height = offsets @ patch.normal
+        across = np.linalg.norm(offsets - height[:, None] * patch.normal, axis=1)
+        return (height < STANDOFF_M) & (across <= plate)
+
     best = None
     for joints in ik.solutions:
         pose = forward(model, joints)
-        clearance = pose_clearance(cloud, capsules(model, pose, patch.centre, patch.normal, instrument))
+        clearance = pose_clearance(cloud, capsules(model, pose, patch.centre, patch.normal, instrument),
+                                   ignore=under_the_plate)
         if best is None or clearance.clearance_m > best[0].clearance_m:
             best = (clearance, joints, pose)
     clearance, joints, pose = best
@@ -111,10 +120,11 @@ def place(points_arm: np.ndarray, vertical: np.ndarray, model: ArmModel, instrum
 
 
 def place_targets(rec, segmentation, targets) -> list[str]:
-    """Set `placement` on each Target (pipeline.measurement.targets) from the segmentation's rock of the same
-    id; returns the scene's notes. rec: the Reconstruction (its cloud and dataset's [arm], [instrument])."""
+    """Set `placement` and `seconds_placement` on each Target (pipeline.measurement.targets) from the
+    segmentation's rock of the same id; returns notes for the scene (none so far: `model_for` says how the
+    model was chosen). rec: the Reconstruction (its cloud and the dataset's [arm], [instrument])."""
     dataset = rec.dataset
-    model, note = model_for(dataset)
+    model, _ = model_for(dataset)
     instrument = getattr(dataset, "instrument", None) or Instrument()
     rocks = {rock.id: rock for rock in segmentation.rocks}
     ground = segmentation.ground
@@ -137,4 +147,4 @@ def place_targets(rec, segmentation, targets) -> list[str]:
         started = time.perf_counter()
         target.placement = place(points, vertical, model, instrument, scene)
         target.seconds_placement = time.perf_counter() - started
-    return [note] if note else []
+    return []
