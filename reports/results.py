@@ -25,8 +25,18 @@
               "sv_source": "sv" | "descriptors" | "sv table" | "default",  # only in a dataset where descriptors
                                                   # (--sv-rules) or --sv-table gave some SV (reports/science_values.py)
               "truth": null | {"id", "area_cm2", "length_cm", "width_cm", "height_cm", "distance_cm",
-                               "orientation_deg", "sv"}}]}          # rendered scenes: the matched truth rock
+                               "orientation_deg", "sv"},          # rendered scenes: the matched truth rock
+              "placement": null | {"feasible": bool, "reason": null | "no patch" | "too tilted" |
+                 "too rough" | "out of reach" | "joint limit" | "collision",   # the first check that failed
+                 "contact_arm_m": [x, y, z], "normal_arm": [nx, ny, nz],    # the contact patch (null: none)
+                 "tilt_deg", "roughness_mm", "roughness_max_mm", "coverage",  # RMS and max residual; 0..1 of disc
+                 "clearance_cm", "obstacle": rock id | "ground" | null, "arm_part",  # least clearance, to what
+                 "joints_deg": [5] | null, "solutions"},  # the pose kept; inverse-kinematics solutions in limits
+              "placeable": bool}],                        # touchable and placement feasible
+ "arm_model": {"name", "approximate", "chosen_by": "dataset.toml" | "reach"}}  # with [arm] and targets
 ```
+`placement` is pipeline/measurement/placement.py's check (reports/placement.py writes it): the patch's fields
+are filled once a patch was found, `clearance_cm` and `joints_deg` once the arm reaches it.
 Units: cm, cm^2, degrees, percent (tindex), metres for `centroid_arm_m` and `arm_reach_m`. Frames: the arm
 frame of datasets/README.md. `size_cm2` is the size the fuzzy system was given (`settings.sizing`). rank 1 is the
 most touchable; touchable means tindex > settings.threshold. A value that could not be measured is null.
@@ -125,6 +135,8 @@ def validate(results: Mapping) -> None:
             chosen = target["size_cloud_cm2"] if method == "cloud" else target["size_five_point_cm2"]
             if chosen is None or abs(chosen - target["size_cm2"]) > 1e-6:
                 problems.append(f"{where}.size_cm2 is not the {method} size")
+    for index, target in enumerate(targets):
+        problems += _placement_problems(target, f"targets[{index}]")
     left_only = results.get("left_only", [])
     if not isinstance(left_only, list):
         problems.append("left_only must be a list")
@@ -145,6 +157,28 @@ def validate(results: Mapping) -> None:
             problems.append("rank order does not follow tindex (rank 1 must have the highest)")
     if problems:
         raise ResultsSchemaError(f"{results.get('dataset', '?')}: results.json: " + "; ".join(problems))
+
+
+def _placement_problems(target: Mapping, where: str) -> list[str]:
+    """What is wrong with a target's optional `placement` and `placeable` (the format above)."""
+    if "placement" not in target:
+        return []
+    from pipeline.measurement.placement import REASONS
+
+    placement, problems = target["placement"], []
+    if placement is None:
+        return [] if not target.get("placeable") else [f"{where}.placeable is true without a placement"]
+    if not isinstance(placement, Mapping) or not isinstance(placement.get("feasible"), bool):
+        return [f"{where}.placement must be an object with feasible true/false"]
+    reason = placement.get("reason")
+    if placement["feasible"] != (reason is None) or (reason is not None and reason not in REASONS):
+        problems.append(f"{where}.placement.reason {reason!r} disagrees with feasible or is not one of "
+                        f"{REASONS}")
+    if placement["feasible"] and not (_finite(placement.get("clearance_cm")) and placement["clearance_cm"] >= 0):
+        problems.append(f"{where}.placement is feasible without a clearance >= 0")
+    if target.get("placeable") != (bool(target.get("touchable")) and placement["feasible"]):
+        problems.append(f"{where}.placeable must be touchable and placement.feasible")
+    return problems
 
 
 def _finite(value) -> bool:

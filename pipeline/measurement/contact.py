@@ -4,10 +4,12 @@ Place in the flow: images -> reconstruction -> segmentation -> measurement -> TI
 step (`pipeline.measurement.placement`) runs `best_patch` on each target's points before the arm's reach and
 clearance. Figures against the rendered truth: docs/notes/placement.md.
 
-Candidates: the rock's points (arm frame, metres) are binned on a grid of half the contact diameter across the
-local vertical (the ground model's normal under the rock); each cell's highest point is a candidate centre, the
-`max_candidates` highest kept. Each candidate's patch is the points within the contact radius of its centre:
-- plane: least squares; for the `refine` best candidates by that fit, then iteratively reweighted (Tukey's biweight on the residuals, scale 4.685 x the MAD
+Candidates: the rock's points (arm frame, metres) are binned on a grid of the contact radius across the local
+vertical (the ground model's normal under the rock); the `max_candidates` cells of the greatest mean height are
+the candidates. A candidate's patch is first the points within the contact radius of its cell's mean position,
+seen along the vertical (so a noisy point's height moves nothing), with a least-squares plane; the `refine`
+best by that fit then take the points within the disc on that plane (and within SLAB_M of it):
+- plane: least squares, then iteratively reweighted (Tukey's biweight on the residuals, scale 4.685 x the MAD
   of the residuals, floor 0.5 mm): a mismatched pixel or a step at the rim does not tilt it;
 - tilt: the normal's angle from the local vertical (degrees); roughness: RMS and max |residual| of every patch
   point to that plane (mm);
@@ -17,6 +19,7 @@ then by the least of tilt / max_tilt + roughness / max_roughness + depth below t
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +27,8 @@ import numpy as np
 from datasets.model import InstrumentConfig
 
 
+SLAB_M = 0.02
+"""A refined patch keeps the points within this distance of the plain fit's plane (and within the disc)."""
 MIN_COVERAGE = 0.7
 """A patch is covered when its points fill this share of the disc (cells of a quarter radius)."""
 Instrument = InstrumentConfig
@@ -35,7 +40,7 @@ class Patch:
     """One candidate contact patch (arm frame, metres; angles in degrees; roughness in mm)."""
 
     centre: np.ndarray
-    """(3,) the fitted plane's point under the patch points' centroid: where the plate's centre touches."""
+    """(3,) the patch points' (weighted) centroid, on the fitted plane: where the plate's centre touches."""
     normal: np.ndarray
     """(3,) unit, pointing away from the rock (the local vertical's side)."""
     tilt_deg: float
@@ -46,8 +51,6 @@ class Patch:
     points: int
     depth_m: float
     """How far the centre lies below the rock's highest point, along the local vertical."""
-    seed: np.ndarray | None = None
-    """(3,) the candidate point the patch's ball is centred on."""
 
     def within(self, instrument: Instrument) -> bool:
         return instrument.within(self.tilt_deg, self.roughness_rms_mm)
@@ -121,30 +124,38 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
     vertical = np.asarray(vertical, dtype=np.float64) / np.linalg.norm(vertical)
     radius = instrument.contact_diameter_m / 2.0
     heights = points @ vertical
-    top = float(heights.max())
+    top = float(np.percentile(heights, 99.5))   # the rock's top, not its one highest (noisiest) point
     e1, e2 = plane_basis(vertical)
-    cells = np.floor(np.stack([points @ e1, points @ e2], 1) / radius).astype(np.int64)
-    order = np.lexsort((-heights, cells[:, 1], cells[:, 0]))   # per cell, its highest point first
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = np.any(cells[order[1:]] != cells[order[:-1]], axis=1)
-    centres = order[first]
-    centres = centres[np.argsort(-heights[centres], kind="stable")][:max_candidates]
+    ab = np.stack([points @ e1, points @ e2], 1)
+    _, cell, counts = np.unique(np.floor(ab / radius).astype(np.int64), axis=0, return_inverse=True,
+                                return_counts=True)
+    cell = cell.reshape(-1)
+    cell_ab = np.stack([np.bincount(cell, ab[:, 0]), np.bincount(cell, ab[:, 1])], 1) / counts[:, None]
+    cell_height = np.bincount(cell, heights) / counts
+    chosen = np.argsort(-cell_height, kind="stable")[:max_candidates]
+    across = cKDTree(ab)
     tree = cKDTree(points)
-    patches, members = [], []
-    for index in centres:
-        near = np.asarray(tree.query_ball_point(points[index], radius), dtype=np.int64)
-        if len(near) < 6:
-            continue
-        patches.append(_patch(points[near], points[index], vertical, radius, top, iterations=0))
-        members.append(near)
-    # the robust fit for the few best by the plain fit's figures (a robust fit of every candidate costs 5x)
+    patches = []
+    for index in chosen:   # a plain fit of the points under the disc, seen along the vertical
+        near = np.asarray(across.query_ball_point(cell_ab[index], radius), dtype=np.int64)
+        if len(near) >= 6:
+            patches.append(_patch(points[near], vertical, radius, top, iterations=0))
+    # the few best by the plain fit's figures: the points within the disc on that plane, fitted robustly (a
+    # robust fit of every candidate would cost 5x)
     order = sorted(range(len(patches)), key=lambda i: _rank(patches[i], instrument, min_coverage))
     for i in order[:refine]:
-        patches[i] = _patch(points[members[i]], patches[i].seed, vertical, radius, top)
+        plain = patches[i]
+        near = np.asarray(tree.query_ball_point(plain.centre, math.hypot(radius, SLAB_M)), dtype=np.int64)
+        offsets = points[near] - plain.centre
+        height = offsets @ plain.normal
+        inside = (np.abs(height) <= SLAB_M) & (
+            np.einsum("ij,ij->i", offsets, offsets) - height**2 <= radius * radius)
+        if inside.sum() >= 6:
+            patches[i] = _patch(points[near[inside]], vertical, radius, top)
     return patches
 
 
-def _patch(patch_points: np.ndarray, seed: np.ndarray, vertical: np.ndarray, radius: float, top: float,
+def _patch(patch_points: np.ndarray, vertical: np.ndarray, radius: float, top: float,
            iterations: int = 4) -> Patch:
     centre, normal, residuals = fit_plane(patch_points, iterations=iterations)
     if normal @ vertical < 0:
@@ -153,8 +164,8 @@ def _patch(patch_points: np.ndarray, seed: np.ndarray, vertical: np.ndarray, rad
         centre=centre, normal=normal, tilt_deg=float(np.degrees(np.arccos(np.clip(normal @ vertical, -1.0, 1.0)))),
         roughness_rms_mm=float(1e3 * np.sqrt(np.mean(residuals**2))),
         roughness_max_mm=float(1e3 * np.abs(residuals).max()),
-        coverage=_coverage(patch_points - seed, normal, radius), points=len(patch_points),
-        depth_m=top - float(centre @ vertical), seed=seed)
+        coverage=_coverage(patch_points - centre, normal, radius), points=len(patch_points),
+        depth_m=top - float(centre @ vertical))
 
 
 def _rank(patch: Patch, instrument: Instrument, min_coverage: float) -> tuple:

@@ -1,0 +1,235 @@
+"""The placement check (pipeline/measurement/placement.py and its parts), its dataset fields and its output.
+
+Geometry tests use point clouds sampled from known shapes (a box, a sphere, slabs) on a grid with 1 mm Gaussian
+noise, in the arm frame of the shipped MSL-like model (shoulder 0.8 m above the ground): the real patch search,
+plane fit, inverse kinematics and KD-tree clearance run on them, and each expected figure follows from the
+shape. The output tests read the shared `touchability run` batch over a rendered scene (tests/conftest.py).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from datasets import DatasetError, InstrumentConfig, load
+from pipeline.measurement.arm import arm_model, forward, inverse, pose_error
+from pipeline.measurement.clearance import SceneCloud
+from pipeline.measurement.contact import best_patch, candidate_patches, fit_plane
+from pipeline.measurement.placement import REASONS, model_for, place
+
+GROUND_Z = -0.8
+UP = np.array([0.0, 0.0, 1.0])
+MSL = arm_model("msl_like")
+INSTRUMENT = InstrumentConfig()
+
+
+def _grid(x_range, y_range, step):
+    xs = np.arange(x_range[0], x_range[1] + 1e-9, step)
+    ys = np.arange(y_range[0], y_range[1] + 1e-9, step)
+    gx, gy = np.meshgrid(xs, ys)
+    return gx.ravel(), gy.ravel()
+
+
+def _noisy(points, rng, sigma=0.001):
+    return points + rng.normal(0.0, sigma, points.shape)
+
+
+def _ground(rng, centre=(0.0, 1.2), half=0.5):
+    x, y = _grid((centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half), 0.01)
+    return _noisy(np.stack([x, y, np.full_like(x, GROUND_Z)], 1), rng)
+
+
+def _box(rng, centre=(0.0, 1.2), half=0.1, height=0.15, step=0.003):
+    x, y = _grid((centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half), step)
+    top = np.stack([x, y, np.full_like(x, GROUND_Z + height)], 1)
+    s, z = _grid((-half, half), (GROUND_Z, GROUND_Z + height), step)
+    front = np.stack([centre[0] + s, np.full_like(s, centre[1] - half), z], 1)   # the side the cameras see
+    return _noisy(np.concatenate([top, front]), rng)
+
+
+def _slab(rng, centre, tilt_deg, half=0.15, step=0.003):
+    """A flat square plate through `centre`, its normal tilted tilt_deg from +Z about +X."""
+    s, t = _grid((-half, half), (-half, half), step)
+    angle = math.radians(tilt_deg)
+    plate = np.stack([s, t * math.cos(angle), t * math.sin(angle)], 1) + np.asarray(centre)
+    return _noisy(plate, rng)
+
+
+def _place(rock, others=(), rng=None):
+    scene_points = np.concatenate([rock, *[p for _, p in others], _ground(rng)])
+    scene = SceneCloud.build(scene_points, [(1, rock), *others], radius_m=MSL.reach_m + 0.5)
+    return place(rock, UP, MSL, INSTRUMENT, scene)
+
+
+def test_a_flat_topped_box_gives_tilt_zero_and_roughness_at_the_noise_level():
+    rng = np.random.default_rng(1)
+    placement = _place(_box(rng), rng=rng)
+    patch = placement.patch
+    assert patch.tilt_deg < 1.0
+    assert 0.7 < patch.roughness_rms_mm < 1.3   # the 1 mm noise
+    assert patch.coverage > 0.95
+    assert patch.centre[2] == pytest.approx(GROUND_Z + 0.15, abs=0.002)
+    assert placement.feasible and placement.reason is None
+    assert placement.clearance_m > 0.0 and placement.solutions >= 1
+    assert pose_error(MSL, placement.joints_rad, patch.centre, -patch.normal)[0] < 1e-6
+
+
+def test_a_sphere_gives_its_top():
+    rng = np.random.default_rng(2)
+    centre, radius = np.array([0.1, 1.3, GROUND_Z + 0.05]), 0.1
+    theta, phi = _grid((0.0, 2 * np.pi), (0.0, np.radians(80)), 0.02)   # the upper cap, ~1.5..3 mm apart
+    directions = np.stack([np.sin(phi) * np.cos(theta), np.sin(phi) * np.sin(theta), np.cos(phi)], 1)
+    points = _noisy(centre + radius * directions, rng)
+    patch = best_patch(candidate_patches(points, UP, INSTRUMENT), INSTRUMENT)
+    top = centre + radius * UP
+    assert np.linalg.norm(patch.centre[:2] - top[:2]) < 0.012
+    assert patch.tilt_deg < 6.0
+    # the normal points through the sphere's centre, wherever the patch sits
+    towards = (patch.centre - centre) / np.linalg.norm(patch.centre - centre)
+    assert math.degrees(math.acos(np.clip(towards @ patch.normal, -1, 1))) < 3.0
+
+
+def test_a_slab_tilted_35_degrees_fails_on_tilt_and_a_20_degree_one_passes():
+    rng = np.random.default_rng(3)
+    steep = _place(_slab(rng, (0.0, 1.2, GROUND_Z + 0.2), 35.0), rng=rng)
+    assert steep.reason == "too tilted" and not steep.feasible
+    assert steep.patch.tilt_deg == pytest.approx(35.0, abs=1.5)
+    gentle = _place(_slab(rng, (0.0, 1.2, GROUND_Z + 0.2), 15.0), rng=rng)
+    assert gentle.patch.tilt_deg == pytest.approx(15.0, abs=1.5) and gentle.reason != "too tilted"
+
+
+def test_a_rough_top_fails_on_roughness():
+    rng = np.random.default_rng(4)
+    box = _box(rng)
+    top = box[:, 2] > GROUND_Z + 0.14
+    box[top, 2] += rng.normal(0.0, 0.008, top.sum())   # 8 mm of relief, beyond the 5 mm limit
+    placement = _place(box, rng=rng)
+    assert placement.reason == "too rough" and placement.patch.roughness_rms_mm > 5.0
+
+
+def test_a_rock_under_another_ones_overhang_fails_on_collision():
+    rng = np.random.default_rng(5)
+    rock = _box(rng)
+    open_sky = _place(rock, rng=rng)
+    assert open_sky.feasible
+    overhang = _slab(rng, (0.0, 1.2, GROUND_Z + 0.15 + 0.12), 0.0, half=0.12)   # 12 cm above the top
+    covered = _place(rock, [(2, overhang)], rng=rng)
+    assert covered.reason == "collision" and not covered.feasible
+    assert covered.obstacle == 2 and covered.clearance_m < 0
+
+
+def test_fit_plane_ignores_outliers():
+    rng = np.random.default_rng(6)
+    x, y = _grid((-0.02, 0.02), (-0.02, 0.02), 0.002)
+    points = _noisy(np.stack([x, y, 0.3 * x], 1), rng, 0.0005)
+    points[:20, 2] += 0.03   # 20 mismatched pixels, 3 cm off
+    _, normal, _ = fit_plane(points)
+    expected = np.array([-0.3, 0.0, 1.0]) / math.hypot(0.3, 1.0)
+    assert math.degrees(math.acos(abs(normal @ expected))) < 1.0
+
+
+@pytest.mark.parametrize("name", ["msl_like", "generic_5dof"])
+def test_inverse_kinematics_round_trips_over_1000_random_poses(name):
+    model = arm_model(name)
+    rng = np.random.default_rng(7)
+    for _ in range(1000):
+        joints = rng.uniform(model.limits_rad[:, 0], model.limits_rad[:, 1])
+        pose = forward(model, joints)
+        result = inverse(model, pose.tool, pose.approach)
+        assert result.reason is None and len(result.solutions)
+        for solution in result.solutions:
+            position, angle = pose_error(model, solution, pose.tool, pose.approach)
+            assert position < 1e-3 and math.degrees(angle) < 0.5
+        assert np.abs((result.solutions - joints + np.pi) % (2 * np.pi) - np.pi).sum(axis=1).min() < 1e-6
+
+
+def test_damped_least_squares_with_a_lateral_offset_round_trips():
+    model = dataclasses.replace(arm_model("msl_like"), lateral_offset_m=0.08)
+    rng = np.random.default_rng(8)
+    solved = 0
+    for _ in range(25):
+        joints = rng.uniform(model.limits_rad[:, 0], model.limits_rad[:, 1])
+        pose = forward(model, joints)
+        result = inverse(model, pose.tool, pose.approach)
+        for solution in result.solutions:
+            position, angle = pose_error(model, solution, pose.tool, pose.approach)
+            assert position < 1e-3 and math.degrees(angle) < 0.5
+        solved += len(result.solutions) > 0
+    assert solved >= 22
+
+
+def test_an_unreachable_pose_says_why():
+    assert inverse(MSL, [0.0, 3.5, GROUND_Z], -UP).reason == "out of reach"
+    narrow = dataclasses.replace(MSL, limits_rad=np.radians([[-10, 10], [-100, 100], [-170, 170], [-170, 170],
+                                                             [-175, 175]]))
+    to_the_side = inverse(narrow, [1.2, 0.2, GROUND_Z + 0.1], -UP)   # 80 deg to the right: azimuth limit
+    assert to_the_side.reason == "joint limit" and to_the_side.unlimited > 0
+    assert inverse(narrow, [0.0, 1.2, GROUND_Z + 0.1], -UP).reason is None
+
+
+def test_arm_models_ship_marked_approximate_with_sources():
+    for name in ("msl_like", "generic_5dof"):
+        model = arm_model(name)
+        assert model.approximate and model.sources
+        assert len(model.joint_names) == 5
+    with pytest.raises(KeyError, match="msl_like"):
+        arm_model("../../etc/passwd")
+
+
+def test_instrument_and_arm_model_are_read_and_checked(tmp_path):
+    from test_datasets_load import GOOD, make_stereo
+
+    toml = GOOD.replace("[arm]\n", '[arm]\nmodel = "generic_5dof"\n') + (
+        "\n[instrument]\ncontact_diameter_m = 0.03\nmax_tilt_deg = 15\n")
+    dataset = load(make_stereo(tmp_path / "good", toml))
+    assert dataset.arm.model == "generic_5dof"
+    assert dataset.instrument == InstrumentConfig(contact_diameter_m=0.03, max_tilt_deg=15.0, max_roughness_mm=5.0)
+    assert model_for(dataset)[0].name == "generic_5dof" and model_for(dataset)[1] is None
+    assert load(make_stereo(tmp_path / "plain")).instrument == InstrumentConfig()
+    for field, text in (("instrument.max_tilt_deg", "\n[instrument]\nmax_tilt_deg = 95\n"),
+                        ("instrument.contact_diameter_m", "\n[instrument]\ncontact_diameter_m = -1\n")):
+        with pytest.raises(DatasetError) as raised:
+            load(make_stereo(tmp_path / field, GOOD + text))
+        assert raised.value.field == field
+    with pytest.raises(DatasetError) as raised:
+        load(make_stereo(tmp_path / "path", GOOD.replace("[arm]\n", '[arm]\nmodel = "../arms/x"\n')))
+    assert raised.value.field == "arm.model"
+    unknown = load(make_stereo(tmp_path / "unknown", GOOD.replace("[arm]\n", '[arm]\nmodel = "canadarm"\n')))
+    with pytest.raises(DatasetError) as raised:
+        model_for(unknown)
+    assert raised.value.field == "arm.model" and "msl_like" in str(raised.value)
+
+
+@pytest.mark.slow   # its fixture, the shared batch run, costs ~18 s (test_reports_end_to_end builds it in `make test`)
+def test_run_writes_placement_and_placeable(batch):
+    from conftest import SCENE
+
+    from reports.placement import draw_placement_marks
+    from reports.results import validate
+
+    folder = batch["out"] / SCENE
+    results = json.loads((folder / "results.json").read_text())
+    validate(results)
+    assert results["arm_model"] == {"name": "generic_5dof", "approximate": True, "chosen_by": "reach"}
+    placements = [t["placement"] for t in results["targets"]]
+    assert all(p is not None and (p["reason"] in REASONS or p["feasible"]) for p in placements)
+    assert any(p["feasible"] for p in placements)
+    for target in results["targets"]:
+        assert target["placeable"] == (target["touchable"] and target["placement"]["feasible"])
+    timings = json.loads((folder / "timings.json").read_text())
+    assert all(r["placement"] is not None for r in timings["rocks"].values())
+    # the map's marks: one contact x per patch found, a star per feasible placement
+    from matplotlib.figure import Figure
+
+    ax = Figure().add_subplot()
+    draw_placement_marks(ax, results)
+    gids = {line.get_gid() for line in ax.lines}
+    assert {f"placeable-{t['id']}" for t in results["targets"] if t["placement"]["feasible"]} <= gids
+    assert sum(g.startswith("contact-") for g in gids) == sum(p["contact_arm_m"] is not None for p in placements)
+    broken = json.loads(json.dumps(results))
+    broken["targets"][0]["placeable"] = not broken["targets"][0]["placeable"]
+    with pytest.raises(ValueError, match="placeable"):
+        validate(broken)
