@@ -113,8 +113,10 @@ def placement_figure(results: Mapping, image: np.ndarray | None, T_arm_from_came
     fig.suptitle(f"{results.get('dataset', '')}: contact patches and arm poses "
                  f"({(results.get('arm_model') or {}).get('name', '?')} arm model, approximate)", fontsize=11)
     ax = fig.add_axes((0.03, 0.08, 0.5, 0.82))
-    if image is not None:
-        ax.imshow(image, cmap="gray" if image.ndim == 2 else None, interpolation="none")
+    if image is not None:   # at half resolution (pixel coordinates kept): the page is a sketch, not the record
+        height, width = image.shape[:2]
+        ax.imshow(image[::2, ::2], cmap="gray" if image.ndim == 2 else None, interpolation="none",
+                  extent=(-0.5, width - 0.5, height - 0.5, -0.5))
         T = np.linalg.inv(np.asarray(T_arm_from_camera, dtype=float))
         for target in targets:
             placement = target["placement"]
@@ -134,8 +136,10 @@ def placement_figure(results: Mapping, image: np.ndarray | None, T_arm_from_came
         u = np.array([np.sin(pose.joints_rad[0]), np.cos(pose.joints_rad[0]), 0.0])
         m = np.cross(u, [0.0, 0.0, 1.0])
         if cloud_points is not None and len(cloud_points):
-            near = np.abs(cloud_points @ m) < 0.05
-            side.plot(cloud_points[near] @ u, cloud_points[near, 2], ",", color="0.6")
+            near = np.flatnonzero((np.abs(cloud_points @ m) < 0.05) & (cloud_points @ u > -0.2))
+            near = near[:: max(1, len(near) // 3000)]   # at most ~3000 points a view
+            side.plot(cloud_points[near] @ u, cloud_points[near, 2], ".", markersize=1, color="0.6",
+                      rasterized=True)
         chain = np.array([[0, 0, 0], pose.shoulder, pose.elbow, pose.wrist, pose.turret, pose.tool])
         side.plot(chain @ u, chain[:, 2], "-o", color="tab:blue", markersize=3, gid=f"arm-{target['id']}")
         side.set_aspect("equal")

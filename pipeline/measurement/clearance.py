@@ -9,9 +9,9 @@ lie within 1 cm of it) or 0, the ground. The arm is a set of capsules (segment +
 turret (wrist -> turret centre), and the approach cylinder of the instrument along the patch normal, from
 `standoff_m` above the contact to the turret centre (a capsule whose near cap stops `standoff_m` short of
 the contact plane; the patch's own points, within the plate's radius and below `standoff_m`, do not count). A capsule's clearance is the least distance from a point to its segment minus its radius:
-the segment is sampled every `step`; a point within D of the segment is within sqrt(D^2 + step^2/4) of a
+the segment is sampled every max(`step`, radius); a point within D of the segment is within sqrt(D^2 + step^2/4) of a
 sample, so the balls of radius (least sample distance + step / 2) around the samples hold the nearest point.
-Clearance < 0 is a collision. The rover's body is not in the cloud and is not checked.
+Clearance < 0 is a collision; one beyond FAR_M (50 cm) is reported as FAR_M. The rover's body is not in the cloud and is not checked.
 """
 from __future__ import annotations
 
@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 GROUND = 0
+FAR_M = 0.5
+"""Clearances beyond this are reported as this (a KD-tree search far from every point is the slow kind)."""
 VOXEL_M = 0.01
 """The scene cloud keeps one point per 1 cm cube: clearance to the centimetre, and a far smaller tree."""
 
@@ -95,6 +97,7 @@ def capsule_clearance(scene: SceneCloud, a, b, radius: float, step: float = 0.02
     if scene.tree is None:
         return float("inf"), None
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    step = max(step, radius)   # a thick link's samples may lie further apart: the balls grow with them
     count = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
     samples = a + np.linspace(0.0, 1.0, count)[:, None] * (b - a)
     spacing = np.linalg.norm(b - a) / (count - 1)
@@ -107,8 +110,10 @@ def capsule_clearance(scene: SceneCloud, a, b, radius: float, step: float = 0.02
         distance = _segment_distance(scene.points[found], a, b)
         best = int(np.argmin(distance))
         return float(distance[best]) - radius, int(found[best])
-    nearest, index = scene.tree.query(samples)
+    nearest, index = scene.tree.query(samples, distance_upper_bound=FAR_M + radius)
     least = int(np.argmin(nearest))
+    if not np.isfinite(nearest[least]):
+        return FAR_M, None
     if nearest[least] > exact_within_m:
         return float(nearest[least]) - radius, int(index[least])
     bound = float(nearest[least]) + spacing / 2 + 1e-9

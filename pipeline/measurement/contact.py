@@ -29,8 +29,10 @@ from datasets.model import InstrumentConfig
 
 SLAB_M = 0.02
 """A refined patch keeps the points within this distance of the plain fit's plane (and within the disc)."""
-MIN_COVERAGE = 0.7
-"""A patch is covered when its points fill this share of the disc (cells of a quarter radius)."""
+MIN_COVERAGE = 0.5
+"""A patch is covered when its points fill this share of the disc (cells of a quarter radius). Set on the tuning
+half of the placement bench (0.5 of 0.5..0.9: the least 90th percentile of the normal error;
+docs/notes/placement.md)."""
 Instrument = InstrumentConfig
 """The instrument's contact plate and its limits ([instrument] of dataset.toml, datasets.InstrumentConfig)."""
 
@@ -127,7 +129,9 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
     top = float(np.percentile(heights, 99.5))   # the rock's top, not its one highest (noisiest) point
     e1, e2 = plane_basis(vertical)
     ab = np.stack([points @ e1, points @ e2], 1)
-    _, cell, counts = np.unique(np.floor(ab / radius).astype(np.int64), axis=0, return_inverse=True,
+    ij = np.floor(ab / radius).astype(np.int64)
+    ij -= ij.min(axis=0)
+    _, cell, counts = np.unique(ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1], return_inverse=True,
                                 return_counts=True)
     cell = cell.reshape(-1)
     cell_ab = np.stack([np.bincount(cell, ab[:, 0]), np.bincount(cell, ab[:, 1])], 1) / counts[:, None]

@@ -119,6 +119,18 @@ def place(points_arm: np.ndarray, vertical: np.ndarray, model: ArmModel, instrum
                      part=clearance.part)
 
 
+def scene_points(rec) -> np.ndarray:
+    """(N, 3) arm-frame points of the scene for clearance: a pair's every other pixel row and column (their
+    spacing stays under the 1 cm voxels of `SceneCloud` out to the rendered scenes' ~4 m), a multi-view set's
+    fused cloud."""
+    if rec.cloud_points is not None:
+        return rec.cloud_arrays()[0]
+    from pipeline.reconstruction.types import transform_points
+
+    points = transform_points(rec.T_arm_from_camera, np.ascontiguousarray(rec.points_camera[::2, ::2]))
+    return points.reshape(-1, 3).astype(np.float64)
+
+
 def place_targets(rec, segmentation, targets) -> list[str]:
     """Set `placement` and `seconds_placement` on each Target (pipeline.measurement.targets) from the
     segmentation's rock of the same id; returns notes for the scene (none so far: `model_for` says how the
@@ -132,7 +144,7 @@ def place_targets(rec, segmentation, targets) -> list[str]:
 
     def scene() -> SceneCloud:
         if not built:
-            points, _ = rec.cloud_arrays()
+            points = scene_points(rec)
             built.append(SceneCloud.build(points, [(r.id, r.points_arm) for r in segmentation.rocks],
                                           radius_m=model.reach_m + 0.5))
         return built[0]
