@@ -111,7 +111,7 @@ def _coverage(offsets: np.ndarray, normal: np.ndarray, radius: float) -> float:
 
 
 def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: Instrument,
-                      max_candidates: int = 48, refine: int = 6, min_coverage: float = MIN_COVERAGE) -> list[Patch]:
+                      max_candidates: int = 32, refine: int = 6, min_coverage: float = MIN_COVERAGE) -> list[Patch]:
     """The candidate patches of one rock (see the module docstring), highest first.
 
     points_arm (N, 3) metres; vertical (3,) unit, the local up. Every candidate gets a plain least-squares
