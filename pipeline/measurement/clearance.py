@@ -26,6 +26,15 @@ VOXEL_M = 0.01
 """The scene cloud keeps one point per 1 cm cube: clearance to the centimetre, and a far smaller tree."""
 
 
+def thin_to_voxels(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    """One point per voxel_m cube of points (N, 3) metres: the first in their order (deterministic), (K, 3)."""
+    cells = np.floor(points / voxel_m).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    _, first = np.unique((cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2], return_index=True)
+    return points[np.sort(first)]
+
+
 @dataclass
 class SceneCloud:
     """The points the arm may hit: (N, 3) arm frame metres and their KD-tree; the rocks' own points and ids
@@ -46,11 +55,8 @@ class SceneCloud:
         points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
         points = points[np.isfinite(points).all(axis=1)]
         points = points[np.einsum("ij,ij->i", points, points) <= radius_m * radius_m]
-        if voxel_m > 0 and len(points):   # one point per voxel (the first in the cloud's order): deterministic
-            cells = np.floor(points / voxel_m).astype(np.int64) + (1 << 20)   # the points lie within 10 km
-            keys = (cells[:, 0] << 42) | (cells[:, 1] << 21) | cells[:, 2]
-            _, first = np.unique(keys, return_index=True)
-            points = points[np.sort(first)]
+        if voxel_m > 0 and len(points):
+            points = thin_to_voxels(points, voxel_m)
         rock_points = [np.asarray(p, dtype=np.float64).reshape(-1, 3) for _, p in rocks]
         rock_tree = rock_ids = None
         if sum(len(p) for p in rock_points):

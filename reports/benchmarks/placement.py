@@ -57,15 +57,20 @@ def _outside(rock, points_world: np.ndarray) -> np.ndarray:
     return norm - rock.radius(q / np.maximum(norm, 1e-12)[:, None])
 
 
-def _true_patch(rock, centre_w, normal, radius, reach=0.04, step=0.0015):
-    """(points (K, 3) world) of the true surface over the disc: bisection along the normal, per grid line."""
+def _disc(centre_w, normal, radius, step=0.0015) -> np.ndarray:
+    """(K, 3) points of a grid of `step` over the disc (centre, across the unit normal, radius)."""
     from pipeline.measurement.contact import plane_basis
 
     e1, e2 = plane_basis(normal)
     ticks = np.arange(-radius, radius + 1e-9, step)
     gx, gy = np.meshgrid(ticks, ticks)
     inside = gx**2 + gy**2 <= radius**2
-    base = centre_w + gx[inside][:, None] * e1 + gy[inside][:, None] * e2
+    return centre_w + gx[inside][:, None] * e1 + gy[inside][:, None] * e2
+
+
+def _true_patch(rock, centre_w, normal, radius, reach=0.04):
+    """(points (K, 3) world) of the true surface over the disc: bisection along the normal, per grid line."""
+    base = _disc(centre_w, normal, radius)
     low, high = np.full(len(base), -reach), np.full(len(base), reach)
     valid = (_outside(rock, base + high[:, None] * normal) > 0) & (_outside(rock, base + low[:, None] * normal) < 0)
     for _ in range(30):
@@ -87,16 +92,11 @@ def _point_normal(rock, point_w) -> np.ndarray:
     return gradient / np.linalg.norm(gradient)
 
 
-def _mesh_patch(raycaster, labels, rock_id, centre_w, normal, radius, step=0.0015):
+def _mesh_patch(raycaster, labels, rock_id, centre_w, normal, radius):
+    """(points (K, 3) world) of the rendered mesh of rock `rock_id` over the disc, cast along -normal."""
     import open3d as o3d
 
-    from pipeline.measurement.contact import plane_basis
-
-    e1, e2 = plane_basis(normal)
-    ticks = np.arange(-radius, radius + 1e-9, step)
-    gx, gy = np.meshgrid(ticks, ticks)
-    inside = gx**2 + gy**2 <= radius**2
-    origins = centre_w + gx[inside][:, None] * e1 + gy[inside][:, None] * e2 + 0.05 * normal
+    origins = _disc(centre_w, normal, radius) + 0.05 * normal
     rays = np.concatenate([origins, np.repeat(-normal[None], len(origins), 0)], 1).astype(np.float32)
     hit = raycaster.cast_rays(o3d.core.Tensor(rays))
     t = hit["t_hit"].numpy()
