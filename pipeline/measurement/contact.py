@@ -138,18 +138,16 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
     cell_height = np.bincount(cell, heights) / counts
     chosen = np.argsort(-cell_height, kind="stable")[:max_candidates]
     across = cKDTree(ab)
-    tree = cKDTree(points)
-    patches = []
-    for index in chosen:   # a plain fit of the points under the disc, seen along the vertical
-        near = np.asarray(across.query_ball_point(cell_ab[index], radius), dtype=np.int64)
-        if len(near) >= 6:
-            patches.append(_patch(points[near], vertical, radius, top, iterations=0))
+    near = [np.asarray(n, dtype=np.int64) for n in across.query_ball_point(cell_ab[chosen], radius)]
+    patches = _plain_patches(points, [n for n in near if len(n) >= 6], vertical, radius, top)
     # the few best by the plain fit's figures: the points within the disc on that plane, fitted robustly (a
     # robust fit of every candidate would cost 5x)
     order = sorted(range(len(patches)), key=lambda i: _rank(patches[i], instrument, min_coverage))
     for i in order[:refine]:
         plain = patches[i]
-        near = np.asarray(tree.query_ball_point(plain.centre, math.hypot(radius, SLAB_M)), dtype=np.int64)
+        # a point of the disc on that plane lies within hypot(radius, SLAB_M) of its centre, so across too
+        near = np.asarray(across.query_ball_point([plain.centre @ e1, plain.centre @ e2],
+                                                  math.hypot(radius, SLAB_M)), dtype=np.int64)
         offsets = points[near] - plain.centre
         height = offsets @ plain.normal
         inside = (np.abs(height) <= SLAB_M) & (
@@ -157,6 +155,41 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
         if inside.sum() >= 6:
             patches[i] = _patch(points[near[inside]], vertical, radius, top)
     return patches
+
+
+def _plain_patches(points: np.ndarray, members: list[np.ndarray], vertical: np.ndarray, radius: float,
+                   top: float) -> list[Patch]:
+    """Least-squares patches of many candidates at once (members: each one's point indices): the same figures
+    as `_patch(..., iterations=0)` one by one, from sums over all candidates' points (one numpy pass, not
+    one per candidate: the per-call overhead was most of a rock's time)."""
+    if not members:
+        return []
+    origin = points.mean(axis=0)   # centred first: the second moments keep their precision
+    counts = np.array([len(m) for m in members])
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    owner = np.repeat(np.arange(len(members)), counts)
+    P = points[np.concatenate(members)] - origin
+    means = np.add.reduceat(P, starts, axis=0) / counts[:, None]
+    second = np.add.reduceat(P[:, :, None] * P[:, None, :], starts, axis=0) / counts[:, None, None]
+    values, vectors = np.linalg.eigh(second - means[:, :, None] * means[:, None, :])
+    normals = vectors[:, :, 0] * np.where(vectors[:, :, 0] @ vertical < 0, -1.0, 1.0)[:, None]
+    offsets = P - means[owner]
+    residuals = np.einsum("ij,ij->i", offsets, normals[owner])
+    largest = np.maximum.reduceat(np.abs(residuals), starts)
+    bases = np.array([np.concatenate(plane_basis(n)) for n in normals])
+    cell = radius / 4.0
+    i = np.floor(np.einsum("ij,ij->i", offsets, bases[owner, :3]) / cell).astype(np.int64) + 4
+    j = np.floor(np.einsum("ij,ij->i", offsets, bases[owner, 3:]) / cell).astype(np.int64) + 4
+    inside = (i >= 0) & (i < 8) & (j >= 0) & (j < 8)
+    held = np.zeros(len(members) * 64, dtype=bool)
+    held[owner[inside] * 64 + i[inside] * 8 + j[inside]] = True
+    coverage = (held.reshape(-1, 8, 8) & _DISC_CELLS).sum(axis=(1, 2)) / _DISC_CELLS.sum()
+    tilts = np.degrees(np.arccos(np.clip(normals @ vertical, -1.0, 1.0)))
+    centres = means + origin
+    return [Patch(centre=centres[k], normal=normals[k], tilt_deg=float(tilts[k]),
+                  roughness_rms_mm=float(1e3 * np.sqrt(max(values[k, 0], 0.0))),
+                  roughness_max_mm=float(1e3 * largest[k]), coverage=float(coverage[k]), points=int(counts[k]),
+                  depth_m=top - float(centres[k] @ vertical)) for k in range(len(members))]
 
 
 def _patch(patch_points: np.ndarray, vertical: np.ndarray, radius: float, top: float,
