@@ -58,6 +58,7 @@ class InstrumentConfig:
     """Largest RMS distance of the patch's points from its plane."""
 
     def within(self, tilt_deg: float, roughness_mm: float) -> bool:
+        """tilt_deg (degrees) and RMS roughness_mm (mm) both within the limits."""
         return tilt_deg <= self.max_tilt_deg and roughness_mm <= self.max_roughness_mm
 
 

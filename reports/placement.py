@@ -47,7 +47,7 @@ def add_placement(record: dict, target) -> None:
     record["placeable"] = bool(record.get("touchable")) and feasible
 
 
-def arm_record(dataset, notes: list[str]) -> dict | None:
+def arm_record(dataset) -> dict | None:
     """results.json `arm_model`: the model the placement used ({name, approximate, chosen_by})."""
     if dataset.arm is None:
         return None

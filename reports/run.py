@@ -185,7 +185,7 @@ def build_results(dataset, reconstruction, segmentation, targets, settings: dict
         return results
     from reports.placement import add_placement, arm_record
 
-    results["arm_model"] = arm_record(dataset, results["notes"])
+    results["arm_model"] = arm_record(dataset)
     truth = _truth_matcher(dataset, targets)
     pairs = [(_target_record(target, settings["sizing"]), target) for target in targets]
     from reports.science_values import keep_sv_source
@@ -394,13 +394,14 @@ def write_outputs(out_dir: Path, results: dict, reconstruction, segmentation, ta
         stage("report")
     from reports.report_pdf import membership_figures
 
+    from pipeline.measurement.placement import scene_points
     from reports.placement import placement_figure
 
     placement_page = None
     if results.get("arm_model") and reconstruction.T_arm_from_camera is not None:
         placement_page = placement_figure(
             results, reconstruction.left, reconstruction.T_arm_from_camera, reconstruction.intrinsics.K,
-            reconstruction.cloud_arrays()[0][::7], reconstruction.dataset.instrument.contact_diameter_m)
+            scene_points(reconstruction), reconstruction.dataset.instrument.contact_diameter_m)
     write_report(out_dir / "report.pdf", results, reconstruction.left, _overlays(results, segmentation, targets),
                  membership=functools.partial(membership_figures, rules=rules), ranked_map=ranked_map,
                  extra_pages=[placement_page] if placement_page is not None else [])

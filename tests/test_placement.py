@@ -233,3 +233,20 @@ def test_run_writes_placement_and_placeable(batch):
     broken["targets"][0]["placeable"] = not broken["targets"][0]["placeable"]
     with pytest.raises(ValueError, match="placeable"):
         validate(broken)
+
+
+def test_the_batched_plain_fits_equal_the_one_by_one_fit():
+    from pipeline.measurement import contact
+
+    rng = np.random.default_rng(9)
+    points = rng.normal(size=(3000, 3)) * [0.1, 0.1, 0.02] + [0.3, 1.5, -0.7]
+    vertical = np.array([0.05, 0.02, 1.0]) / np.linalg.norm([0.05, 0.02, 1.0])
+    members = [rng.choice(3000, size=int(rng.integers(6, 200)), replace=False) for _ in range(20)]
+    batched = contact._plain_patches(points, members, vertical, 0.0225, 0.0)
+    for patch, member in zip(batched, members):
+        single = contact._patch(points[member], vertical, 0.0225, 0.0, iterations=0)
+        assert np.allclose(patch.centre, single.centre) and np.allclose(patch.normal, single.normal, atol=1e-9)
+        assert patch.tilt_deg == pytest.approx(single.tilt_deg, abs=1e-6)
+        assert patch.roughness_rms_mm == pytest.approx(single.roughness_rms_mm, abs=1e-6)
+        assert patch.roughness_max_mm == pytest.approx(single.roughness_max_mm, abs=1e-6)
+        assert patch.coverage == single.coverage and patch.points == single.points

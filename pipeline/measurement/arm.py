@@ -120,6 +120,7 @@ def read_arm_model(path: str | Path) -> ArmModel:
 
 
 def shipped_arm_models() -> list[str]:
+    """The names of the arm models shipped in arms/ (sorted)."""
     return sorted(p.stem for p in ARMS_DIR.glob("*.toml"))
 
 

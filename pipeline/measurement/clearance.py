@@ -3,15 +3,16 @@
 Place in the flow: images -> reconstruction -> segmentation -> measurement -> TIndex -> reports; the placement
 step (`pipeline.measurement.placement`) checks each inverse-kinematics solution with `pose_clearance`.
 
-The scene is the reconstruction's cloud in the arm frame (metres), every point within the arm's reach plus
-0.5 m of the shoulder, one per 1 cm voxel, in a scipy cKDTree; the nearest point's owner is a rock id (the rock whose own points
-lie within 1 cm of it) or 0, the ground. The arm is a set of capsules (segment + radius): upper arm, forearm,
-turret (wrist -> turret centre), and the approach cylinder of the instrument along the patch normal, from
-`standoff_m` above the contact to the turret centre (a capsule whose near cap stops `standoff_m` short of
-the contact plane; the patch's own points, within the plate's radius and below `standoff_m`, do not count). A capsule's clearance is the least distance from a point to its segment minus its radius:
-the segment is sampled every max(`step`, radius); a point within D of the segment is within sqrt(D^2 + step^2/4) of a
-sample, so the balls of radius (least sample distance + step / 2) around the samples hold the nearest point.
-Clearance < 0 is a collision; one beyond FAR_M (50 cm) is reported as FAR_M. The rover's body is not in the cloud and is not checked.
+The scene: the reconstruction's points in the arm frame (metres) within the arm's reach + 0.5 m of the
+shoulder, one per 1 cm voxel, in a scipy cKDTree; the nearest point's owner is a rock id (the rock whose own
+points lie within 1 cm of it) or 0, the ground. The arm: capsules (segment + radius), the upper arm, the
+forearm, the turret (wrist -> turret centre), and the instrument's approach cylinder along the patch normal
+(from a standoff above the contact to the turret centre; the patch's own points under the plate do not
+count: `placement.py`). A capsule's clearance is the least distance from a point to its segment minus its
+radius: the segment is sampled every max(`step`, radius); a point within D of the segment is within
+sqrt(D^2 + step^2/4) of a sample, so the balls of radius (least sample distance + step / 2) around the samples
+hold the nearest point. Clearance < 0 is a collision; one beyond FAR_M (50 cm) is reported as FAR_M. The
+rover's body is not in the cloud and is not checked.
 """
 from __future__ import annotations
 

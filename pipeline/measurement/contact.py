@@ -55,6 +55,7 @@ class Patch:
     """How far the centre lies below the rock's highest point, along the local vertical."""
 
     def within(self, instrument: Instrument) -> bool:
+        """Tilt and RMS roughness within the instrument's limits."""
         return instrument.within(self.tilt_deg, self.roughness_rms_mm)
 
 

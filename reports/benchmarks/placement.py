@@ -210,6 +210,7 @@ def _stats(rows: list[dict], coverage: float, in_reach: bool = False) -> dict:
 
 
 def run() -> dict:
+    """The topic's figures (see the module docstring): per half and min_coverage, speed, per scene."""
     import tempfile
 
     import cv2

@@ -15,6 +15,7 @@ import numpy as np
 
 
 def main() -> None:
+    """Print each variant's figures (the module docstring)."""
     import cv2
 
     from datasets import load
