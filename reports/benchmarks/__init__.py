@@ -19,4 +19,5 @@ TOPICS: dict[str, str] = {
     "rocks_world": "rocks_world",
     "pds": "pds",
     "uncertainty": "uncertainty",
+    "placement": "placement",
 }

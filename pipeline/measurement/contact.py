@@ -1,0 +1,223 @@
+"""The contact patch: where on a rock the instrument's contact plate can sit, and how flat that place is.
+
+Place in the flow: images -> reconstruction -> segmentation -> measurement -> TIndex -> reports; the placement
+step (`pipeline.measurement.placement`) runs `best_patch` on each target's points before the arm's reach and
+clearance. Figures against the rendered truth: docs/notes/placement.md.
+
+Candidates: the rock's points (arm frame, metres) are binned on a grid of the contact radius across the local
+vertical (the ground model's normal under the rock); the `max_candidates` cells of the greatest mean height are
+the candidates. A candidate's patch is first the points within the contact radius of its cell's mean position,
+seen along the vertical (so a noisy point's height moves nothing), with a least-squares plane; the `refine`
+best by that fit then take the points within the disc on that plane (and within SLAB_M of it):
+- plane: least squares, then iteratively reweighted (Tukey's biweight on the residuals, scale 4.685 x the MAD
+  of the residuals, floor 0.5 mm): a mismatched pixel or a step at the rim does not tilt it;
+- tilt: the normal's angle from the local vertical (degrees); roughness: RMS and max |residual| of every patch
+  point to that plane (mm);
+- coverage: the share of the disc (cells of a quarter radius in the plane) that holds a point.
+The best patch is covered (coverage >= `min_coverage`), then, first, within both limits (tilt, RMS roughness),
+then by the least of tilt / max_tilt + roughness / max_roughness + depth below the rock's top / diameter.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from datasets.model import InstrumentConfig
+
+
+SLAB_M = 0.02
+"""A refined patch keeps the points within this distance of the plain fit's plane (and within the disc)."""
+MIN_COVERAGE = 0.5
+"""A patch is covered when its points fill this share of the disc (cells of a quarter radius). Set on the tuning
+half of the placement bench (0.5 of 0.5..0.9: the least 90th percentile of the normal error;
+docs/notes/placement.md)."""
+Instrument = InstrumentConfig
+"""The instrument's contact plate and its limits ([instrument] of dataset.toml, datasets.InstrumentConfig)."""
+
+
+@dataclass(frozen=True)
+class Patch:
+    """One candidate contact patch (arm frame, metres; angles in degrees; roughness in mm)."""
+
+    centre: np.ndarray
+    """(3,) the patch points' (weighted) centroid, on the fitted plane: where the plate's centre touches."""
+    normal: np.ndarray
+    """(3,) unit, pointing away from the rock (the local vertical's side)."""
+    tilt_deg: float
+    roughness_rms_mm: float
+    roughness_max_mm: float
+    coverage: float
+    """0..1 of the disc holding points."""
+    points: int
+    depth_m: float
+    """How far the centre lies below the rock's highest point, along the local vertical."""
+
+    def within(self, instrument: Instrument) -> bool:
+        """Tilt and RMS roughness within the instrument's limits."""
+        return instrument.within(self.tilt_deg, self.roughness_rms_mm)
+
+
+def fit_plane(points: np.ndarray, iterations: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Robust plane of points (N >= 3, 3): (centre (3,), unit normal (3,), residuals (N,) m, signed).
+
+    Least squares (the weighted scatter matrix's least eigenvector), then `iterations` rounds of Tukey biweight weights
+    on the residuals (see the module docstring); the normal's sign is not fixed here."""
+    points = np.asarray(points, dtype=np.float64)
+    weights = np.ones(len(points))
+    for round_ in range(iterations + 1):
+        w = weights / weights.sum()
+        centre = w @ points
+        centred = points - centre
+        _, vectors = np.linalg.eigh((centred * w[:, None]).T @ centred)   # 3x3 weighted scatter
+        normal = vectors[:, 0]
+        residuals = centred @ normal
+        if round_ == iterations:
+            break
+        scale = max(4.685 * 1.4826 * np.median(np.abs(residuals - np.median(residuals))), 5e-4)
+        r = residuals / scale
+        next_weights = np.where(np.abs(r) < 1.0, (1.0 - r * r) ** 2, 0.0)
+        if next_weights.sum() < 3:
+            break
+        weights = next_weights
+    return centre, normal, residuals
+
+
+def plane_basis(normal) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (3,) across a unit normal (3,), orthogonal to it and to each other."""
+    n0, n1, n2 = (float(v) for v in normal)
+    if abs(n0) < 0.9:   # normal x (1, 0, 0)
+        a = (0.0, n2, -n1)
+    else:               # normal x (0, 1, 0)
+        a = (-n2, 0.0, n0)
+    length = (a[0] ** 2 + a[1] ** 2 + a[2] ** 2) ** 0.5
+    e1 = (a[0] / length, a[1] / length, a[2] / length)
+    e2 = (n1 * e1[2] - n2 * e1[1], n2 * e1[0] - n0 * e1[2], n0 * e1[1] - n1 * e1[0])
+    return np.array(e1), np.array(e2)
+
+
+_DISC = (np.arange(-4, 4) + 0.5) ** 2
+_DISC_CELLS = (_DISC[:, None] + _DISC[None, :]) <= 16.0   # the 8 x 8 cells (quarter radius) inside the disc
+
+
+def _coverage(offsets: np.ndarray, normal: np.ndarray, radius: float) -> float:
+    """Share of the disc (radius, centred at 0, across `normal`) whose cells of radius / 4 hold an offset."""
+    e1, e2 = plane_basis(normal)
+    ij = np.floor(np.stack([offsets @ e1, offsets @ e2], 1) / (radius / 4.0)).astype(int) + 4
+    ij = ij[((ij >= 0) & (ij < 8)).all(axis=1)]
+    held = np.zeros((8, 8), dtype=bool)
+    held[ij[:, 0], ij[:, 1]] = True
+    return float((held & _DISC_CELLS).sum() / _DISC_CELLS.sum())
+
+
+def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: Instrument,
+                      max_candidates: int = 32, refine: int = 6, min_coverage: float = MIN_COVERAGE) -> list[Patch]:
+    """The candidate patches of one rock (see the module docstring), highest first.
+
+    points_arm (N, 3) metres; vertical (3,) unit, the local up. Every candidate gets a plain least-squares
+    plane; the `refine` best of them by `best_patch`'s order are fitted again robustly. Returns [] when the
+    rock has fewer than 10 points."""
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
+    points = points[np.isfinite(points).all(axis=1)]
+    if len(points) < 10:
+        return []
+    vertical = np.asarray(vertical, dtype=np.float64) / np.linalg.norm(vertical)
+    radius = instrument.contact_diameter_m / 2.0
+    heights = points @ vertical
+    top = float(np.percentile(heights, 99.5))   # the rock's top, not its one highest (noisiest) point
+    e1, e2 = plane_basis(vertical)
+    ab = np.stack([points @ e1, points @ e2], 1)
+    ij = np.floor(ab / radius).astype(np.int64)
+    ij -= ij.min(axis=0)
+    _, cell, counts = np.unique(ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1], return_inverse=True,
+                                return_counts=True)
+    cell = cell.reshape(-1)
+    cell_ab = np.stack([np.bincount(cell, ab[:, 0]), np.bincount(cell, ab[:, 1])], 1) / counts[:, None]
+    cell_height = np.bincount(cell, heights) / counts
+    chosen = np.argsort(-cell_height, kind="stable")[:max_candidates]
+    across = cKDTree(ab)
+    near = [np.asarray(n, dtype=np.int64) for n in across.query_ball_point(cell_ab[chosen], radius)]
+    patches = _plain_patches(points, [n for n in near if len(n) >= 6], vertical, radius, top)
+    # the few best by the plain fit's figures: the points within the disc on that plane, fitted robustly (a
+    # robust fit of every candidate would cost 5x)
+    order = sorted(range(len(patches)), key=lambda i: _rank(patches[i], instrument, min_coverage))
+    for i in order[:refine]:
+        plain = patches[i]
+        # a point of the disc on that plane lies within hypot(radius, SLAB_M) of its centre, so across too
+        near = np.asarray(across.query_ball_point([plain.centre @ e1, plain.centre @ e2],
+                                                  math.hypot(radius, SLAB_M)), dtype=np.int64)
+        offsets = points[near] - plain.centre
+        height = offsets @ plain.normal
+        inside = (np.abs(height) <= SLAB_M) & (
+            np.einsum("ij,ij->i", offsets, offsets) - height**2 <= radius * radius)
+        if inside.sum() >= 6:
+            patches[i] = _patch(points[near[inside]], vertical, radius, top)
+    return patches
+
+
+def _plain_patches(points: np.ndarray, members: list[np.ndarray], vertical: np.ndarray, radius: float,
+                   top: float) -> list[Patch]:
+    """Least-squares patches of many candidates at once (members: each one's point indices): the same figures
+    as `_patch(..., iterations=0)` one by one, from sums over all candidates' points (one numpy pass, not
+    one per candidate: the per-call overhead was most of a rock's time)."""
+    if not members:
+        return []
+    origin = points.mean(axis=0)   # centred first: the second moments keep their precision
+    counts = np.array([len(m) for m in members])
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    owner = np.repeat(np.arange(len(members)), counts)
+    P = points[np.concatenate(members)] - origin
+    means = np.add.reduceat(P, starts, axis=0) / counts[:, None]
+    second = np.add.reduceat(P[:, :, None] * P[:, None, :], starts, axis=0) / counts[:, None, None]
+    values, vectors = np.linalg.eigh(second - means[:, :, None] * means[:, None, :])
+    normals = vectors[:, :, 0] * np.where(vectors[:, :, 0] @ vertical < 0, -1.0, 1.0)[:, None]
+    offsets = P - means[owner]
+    residuals = np.einsum("ij,ij->i", offsets, normals[owner])
+    largest = np.maximum.reduceat(np.abs(residuals), starts)
+    bases = np.array([np.concatenate(plane_basis(n)) for n in normals])
+    cell = radius / 4.0
+    i = np.floor(np.einsum("ij,ij->i", offsets, bases[owner, :3]) / cell).astype(np.int64) + 4
+    j = np.floor(np.einsum("ij,ij->i", offsets, bases[owner, 3:]) / cell).astype(np.int64) + 4
+    inside = (i >= 0) & (i < 8) & (j >= 0) & (j < 8)
+    held = np.zeros(len(members) * 64, dtype=bool)
+    held[owner[inside] * 64 + i[inside] * 8 + j[inside]] = True
+    coverage = (held.reshape(-1, 8, 8) & _DISC_CELLS).sum(axis=(1, 2)) / _DISC_CELLS.sum()
+    tilts = np.degrees(np.arccos(np.clip(normals @ vertical, -1.0, 1.0)))
+    centres = means + origin
+    return [Patch(centre=centres[k], normal=normals[k], tilt_deg=float(tilts[k]),
+                  roughness_rms_mm=float(1e3 * np.sqrt(max(values[k, 0], 0.0))),
+                  roughness_max_mm=float(1e3 * largest[k]), coverage=float(coverage[k]), points=int(counts[k]),
+                  depth_m=top - float(centres[k] @ vertical)) for k in range(len(members))]
+
+
+def _patch(patch_points: np.ndarray, vertical: np.ndarray, radius: float, top: float,
+           iterations: int = 4) -> Patch:
+    centre, normal, residuals = fit_plane(patch_points, iterations=iterations)
+    if normal @ vertical < 0:
+        normal = -normal
+    return Patch(
+        centre=centre, normal=normal, tilt_deg=float(np.degrees(np.arccos(np.clip(normal @ vertical, -1.0, 1.0)))),
+        roughness_rms_mm=float(1e3 * np.sqrt(np.mean(residuals**2))),
+        roughness_max_mm=float(1e3 * np.abs(residuals).max()),
+        coverage=_coverage(patch_points - centre, normal, radius), points=len(patch_points),
+        depth_m=top - float(centre @ vertical))
+
+
+def _rank(patch: Patch, instrument: Instrument, min_coverage: float) -> tuple:
+    return (patch.coverage < min_coverage, not patch.within(instrument), patch_score(patch, instrument))
+
+
+def patch_score(patch: Patch, instrument: Instrument) -> float:
+    """Lower is better: tilt / max_tilt + RMS roughness / max_roughness + depth below the top / diameter."""
+    return (patch.tilt_deg / instrument.max_tilt_deg + patch.roughness_rms_mm / instrument.max_roughness_mm
+            + patch.depth_m / instrument.contact_diameter_m)
+
+
+def best_patch(patches: list[Patch], instrument: Instrument, min_coverage: float = MIN_COVERAGE) -> Patch | None:
+    """The best covered patch (module docstring); None when no patch covers min_coverage of the disc."""
+    if not any(p.coverage >= min_coverage for p in patches):
+        return None
+    return min(patches, key=lambda p: _rank(p, instrument, min_coverage))
