@@ -182,6 +182,8 @@ def _tilt_deg(normal: np.ndarray, up: np.ndarray) -> float:
 
 LEVEL_PLANE_TRIES = 3
 """How many planes `fit_ground` takes off the points, largest first, looking for a level one."""
+FALLBACK_BELOW_M, FALLBACK_MAX_BELOW = 0.05, 0.10
+"""A level plane that is not the largest is the ground only if at most 10 % of the points lie over 5 cm below it."""
 
 
 def _level_plane(sample: np.ndarray, up: np.ndarray, threshold_m: float, seed: int, max_tilt_deg: float,
@@ -191,7 +193,8 @@ def _level_plane(sample: np.ndarray, up: np.ndarray, threshold_m: float, seed: i
     With `ground_z` (the support surface's height along `up`, metres): the RANSAC plane of the points within
     `band_m` of that height, if it is level (tilt <= `max_tilt_deg`). Else the largest plane; if it is tilted
     more than `max_tilt_deg`, its inliers are set aside and the next largest tried (LEVEL_PLANE_TRIES in all):
-    the largest *level* plane. When none is level, the largest plane comes back (the caller marks it tilted).
+    the largest *level* plane that has little of the scene below it (FALLBACK_MAX_BELOW). When none is, the
+    largest plane comes back (the caller marks it tilted).
     """
     if ground_z is not None:
         near = np.flatnonzero(np.abs(sample @ up - ground_z) < band_m)
@@ -215,7 +218,10 @@ def _level_plane(sample: np.ndarray, up: np.ndarray, threshold_m: float, seed: i
         normal, d = (normal, d) if normal @ up >= 0 else (-normal, -d)
         tilt = _tilt_deg(normal, up)
         found = (normal, d, remaining[inliers], tilt)
-        if tilt <= max_tilt_deg:
+        # A plane found after the largest was set aside must be a support: little of the scene lies well below
+        # it (a level facet of a rock filling the view has the ground beneath it).
+        supports = attempt == 0 or np.mean(sample @ normal + d < -FALLBACK_BELOW_M) <= FALLBACK_MAX_BELOW
+        if tilt <= max_tilt_deg and supports:
             if attempt > 0:
                 notes.append(f"ground: the largest plane in view is tilted {first[3]:.0f} deg; the ground is the "
                              f"largest level plane (plane {attempt + 1} by size)")
