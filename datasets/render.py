@@ -21,6 +21,7 @@ import json
 import os
 import shutil
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -207,6 +208,26 @@ def _matrix_toml(T: np.ndarray) -> str:
     return "[" + ", ".join(f"{float(v) + 0.0:.9g}" for v in np.asarray(T).ravel()) + "]"  # + 0.0: no "-0"
 
 
+
+@contextmanager
+def atomic_folder(out_dir: Path, *, overwrite: bool = True):
+    """Yield a temporary folder beside out_dir to fill; when the block ends without error it replaces out_dir
+    (FileExistsError when out_dir exists and overwrite is False), otherwise it is removed. So a half-written
+    scene never appears."""
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}."))
+    try:
+        yield work
+        if out_dir.exists():
+            if not overwrite:
+                raise FileExistsError(out_dir)
+            shutil.rmtree(out_dir)
+        os.replace(work, out_dir)
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+
+
 def render_scene(spec: SceneSpec, out_dir: str | Path, *, overwrite: bool = True,
                  noise_seed: int | None = None) -> Path:
     """Render one scene into out_dir (a folder, created; written whole or not at all). Returns it.
@@ -222,9 +243,7 @@ def render_scene(spec: SceneSpec, out_dir: str | Path, *, overwrite: bool = True
     scene = build_scene(spec)
     rng = np.random.default_rng([spec.seed, 1])
     renderer = Renderer(scene, rng)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}."))
-    try:
+    with atomic_folder(out_dir, overwrite=overwrite) as work:
         multi = spec.views >= 2
         reference_index = len(scene.cameras) // 2 if multi else 0
         reference = scene.cameras[reference_index]
@@ -286,14 +305,6 @@ def render_scene(spec: SceneSpec, out_dir: str | Path, *, overwrite: bool = True
             write_colmap_text_model(work / "sparse" / "0", views)
         (work / "dataset.toml").write_text(_dataset_toml(spec, scene, T_arm_from_camera, T_arm_from_world,
                                                          image_names, reference_index, truth_rocks))
-        if out_dir.exists():
-            if not overwrite:
-                raise FileExistsError(out_dir)
-            shutil.rmtree(out_dir)
-        os.replace(work, out_dir)
-    except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
-        raise
     return out_dir
 
 

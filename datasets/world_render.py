@@ -18,15 +18,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from datasets.pfm import write_pfm
-from datasets.render import SolidTexture, _interior_pixel, _matrix_toml, _unit_sphere, rock_truth
+from datasets.render import SolidTexture, _interior_pixel, _matrix_toml, _unit_sphere, atomic_folder, rock_truth
 from datasets.scene import _unit
 from datasets.world import FAMILIES, WORLD_VERSION, WorldScene, WorldSpec, build_world
 
@@ -182,9 +179,7 @@ def render_world(spec: WorldSpec, out_dir: str | Path, *, overwrite: bool = True
     scene = build_world(spec)
     rng = np.random.default_rng([spec.seed, 2104, 1])
     renderer = WorldRenderer(scene, rng)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}."))
-    try:
+    with atomic_folder(out_dir, overwrite=overwrite) as work:
         (left, depth, labels), (right, depth_right, labels_right) = (renderer.render(c, rng) for c in scene.cameras)
         suffix = ".jpg" if scene.jpeg_quality else ".png"
         options = [cv2.IMWRITE_JPEG_QUALITY, scene.jpeg_quality] if scene.jpeg_quality else []
@@ -200,14 +195,6 @@ def render_world(spec: WorldSpec, out_dir: str | Path, *, overwrite: bool = True
         T_arm_from_camera = scene.T_arm_from_world @ scene.cameras[0].T_world_from_camera
         (work / "truth.json").write_text(json.dumps(_truth_document(scene, truth_rocks), indent=1) + "\n")
         (work / "dataset.toml").write_text(_dataset_toml(scene, T_arm_from_camera, suffix, truth_rocks))
-        if out_dir.exists():
-            if not overwrite:
-                raise FileExistsError(out_dir)
-            shutil.rmtree(out_dir)
-        os.replace(work, out_dir)
-    except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
-        raise
     return out_dir
 
 

@@ -49,6 +49,8 @@ def test_groups_split_recall_and_sizing_by_family_range_and_visibility():
     assert groups["visibility:left_only"]["recall"] == 1.0 and groups["visibility:left_only"]["recall_ranged"] == 0.0
     assert groups["target:beyond_both"]["truth_rocks"] == 1 and groups["target:beyond_both"]["recall"] == 0.0
     assert groups["target:in_reach_both"]["recall"] == 1.0
+    assert groups["target:in_reach_both:tabular"]["truth_rocks"] == 2
+    assert groups["target:in_reach_both:angular"]["truth_rocks"] == 0
 
 
 def test_scene_kind():

@@ -113,6 +113,9 @@ def _groups(rocks: list[dict]) -> dict:
     # the target groups: seen by both cameras; their sizing figures are read on the uncut rows
     groups["target:in_reach_both"] = where(lambda r: r["in_reach"] and r["both"])
     groups["target:beyond_both"] = where(lambda r: not r["in_reach"] and r["both"])
+    for family in FAMILIES:  # the "no family's median above 8 %" is read in the in-reach target group
+        groups[f"target:in_reach_both:{family}"] = where(lambda r, f=family: r["in_reach"] and r["both"]
+                                                         and r["family"] == f)
     return groups
 
 
