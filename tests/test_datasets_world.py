@@ -170,3 +170,17 @@ def test_parse_seeds_and_cli(tmp_path, capsys):
             parse_seeds(bad)
     assert main(["render-world", "--out", str(tmp_path), "--seeds", "2-x"]) == 2
     assert "--seeds" in capsys.readouterr().err
+
+
+def test_the_rovers_hardware_gets_a_self_mask_and_nothing_else_does(tmp_path):
+    """A wheel in view: self_mask.png marks it, the dataset names it, and the mask covers no rock's pixel. A scene
+    with no hardware in view has no mask."""
+    seed = first_seed(lambda s: "wheel" in s.hardware and s.support == "terrain")
+    dataset = load(render_world(WorldSpec(name="w", seed=seed, size=SMALL, rocks=4, pebbles=False), tmp_path / "w"))
+    assert dataset.self_mask is not None and dataset.self_mask.name == "self_mask.png"
+    mask = cv2.imread(str(dataset.self_mask), cv2.IMREAD_UNCHANGED) > 0
+    labels = cv2.imread(str(dataset.labels), cv2.IMREAD_UNCHANGED)
+    assert mask.sum() > 50 and not (labels[mask] > 0).any()
+    plain = first_seed(lambda s: not s.hardware and s.support == "terrain")
+    folder = render_world(WorldSpec(name="p", seed=plain, size=SMALL, rocks=3, pebbles=False), tmp_path / "p")
+    assert load(folder).self_mask is None and not (folder / "self_mask.png").exists()
