@@ -34,12 +34,15 @@ from pipeline.reconstruction.cloud import points_from_disparity
 from pipeline.errors import PipelineError
 from pipeline.reconstruction.types import Reconstruction
 from pipeline.reconstruction.rectify import match_features
-from pipeline.reconstruction.stereo import compute_disparity_detailed
+from pipeline.reconstruction.fusion import MIN_AGREEING, TOLERANCE, depth_in_reference, fuse_depths
+from pipeline.reconstruction.stereo import compute_disparity_detailed, disparity_from_depth
 
 
 # Fused clouds want few, sure points: SGBM's uniqueness test on, no matches on blank patches (grey std, 0..255).
 UNIQUENESS = 10
 MIN_TEXTURE = 3.0
+# The reference view's depth is fused from its pairs with this many nearest views (docs/notes/multiview.md).
+REFERENCE_PARTNERS = 6
 
 
 @dataclass
@@ -267,9 +270,7 @@ def _pair_points_world(pair: RectifiedPair, low: int, count: int) -> tuple[np.nd
     # Only pixels with a point: MIN_TEXTURE has already left a blank backdrop (a turntable set's black) unmatched.
     points_rect = points[valid].astype(np.float64)
     colors = pair.left_image[valid]
-    points_cam = points_rect @ pair.R1  # R1^T applied to row vectors
-    points_world = (points_cam - pair.left.t) @ pair.left.R
-    return points_world, colors, result
+    return _rect_to_world(pair, points_rect), colors, result
 
 
 def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Reconstruction:
@@ -316,47 +317,33 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
     if reference not in by_name:
         raise PipelineError(f"{dataset.root}: the reference image {reference} has no pose")
 
-    pairs = neighbour_pairs(views)
     ref_index = by_name[reference]
-    partner = by_name.get(baseline_name) if baseline_name in by_name else None
-    if partner is None:
-        partner = next(j if i == ref_index else i for i, j in pairs if ref_index in (i, j))
-    if (min(ref_index, partner), max(ref_index, partner)) not in pairs:
-        pairs.append((min(ref_index, partner), max(ref_index, partner)))
-
+    pair, disparity, count, fused_notes = _reference_disparity(views, ref_index, say)
+    notes += fused_notes
+    # The fused cloud: every neighbour pair (only valid pixels) and the reference view's fused depth.
     all_points, all_colors = [], []
-    reference_result = None
+    pairs = neighbour_pairs(views)
     for number, (i, j) in enumerate(pairs):
-        is_reference = {i, j} == {ref_index, partner}
-        # The reference pair keeps every pixel of the reference view (its pixels are what science targets,
-        # truth and results name); the others keep only valid pixels.
-        if is_reference:  # the reference view must be the left one: its pixels are the dataset's
-            first, second = (i, j) if i == ref_index else (j, i)
-            pair = rectify_pair(views[first], views[second], alpha=1.0, first_is_left=True)
-        else:
-            pair = rectify_pair(views[i], views[j])
-        span = disparity_range_from_features(pair)
+        other = rectify_pair(views[i], views[j])
+        span = disparity_range_from_features(other)
         if span is None:
             notes.append(f"pair {views[i].name}-{views[j].name} skipped: too few matches for a disparity range")
             continue
         say(f"{dataset.name}: dense stereo, pair {number + 1} of {len(pairs)}")
-        points_world, colors, result = _pair_points_world(pair, *span)
+        points_world, colors, _ = _pair_points_world(other, *span)
         all_points.append(points_world)
         all_colors.append(colors)
-        if is_reference:
-            reference_result = (pair, result, span)
-    if reference_result is None:
-        raise PipelineError(f"{dataset.root}: the reference pair {reference}-{views[partner].name} could not be "
-                            "rectified and matched")
-    pair, result, span = reference_result
+    points_camera = points_from_disparity(disparity, pair.intrinsics, pair.baseline)
+    measured = np.isfinite(disparity)
+    all_points.append(_rect_to_world(pair, points_camera[measured].astype(np.float64)))
+    all_colors.append(pair.left_image[measured])
     # The fused cloud in the frame of the rectified reference view (p_rect = R1 (R p_world + t)).
     fused = np.concatenate(all_points)
     colors = np.concatenate(all_colors)
     fused_rect = (fused @ pair.left.R.T + pair.left.t) @ pair.R1.T
     fused_rect, colors = _clean_cloud(fused_rect, colors)
-    notes.append(f"fused {len(fused_rect)} points from {len(all_points)} rectified view pairs "
-                 f"(reference pair disparity {span[0]}..{span[0] + span[1]} px)")
-    points_camera = points_from_disparity(result.disparity, pair.intrinsics, pair.baseline)
+    notes.append(f"fused {len(fused_rect)} points from {len(all_points) - 1} rectified view pairs and the "
+                 "reference view's fused depth")
     T_world_from_rect = np.eye(4)
     T_world_from_rect[:3, :3] = pair.left.R.T @ pair.R1.T
     T_world_from_rect[:3, 3] = -pair.left.R.T @ pair.left.t
@@ -371,11 +358,69 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
             T_arm = np.asarray(dataset.arm.T_arm_from_camera) @ T_rect
     return Reconstruction(
         dataset=dataset, left=pair.left_image, right=pair.right_image, intrinsics=pair.intrinsics,
-        baseline_m=pair.baseline, doffs=0.0, disparity=result.disparity, points_camera=points_camera,
+        baseline_m=pair.baseline, doffs=0.0, disparity=disparity, points_camera=points_camera,
         T_arm_from_camera=T_arm, approximate=False, notes=notes, left_from_dataset_H=pair.H_left,
-        confidence=result.confidence, measured=result.measured, cloud_points=fused_rect.astype(np.float32),
+        confidence=measured.astype(np.float32), measured=measured, cloud_points=fused_rect.astype(np.float32),
         cloud_colors=colors,
         T_world_from_camera=T_world_from_rect)
+
+
+def _rect_to_world(pair: RectifiedPair, points_rect: np.ndarray) -> np.ndarray:
+    """(N, 3) points in a pair's rectified left frame -> the model's world frame."""
+    points_cam = points_rect @ pair.R1  # R1^T applied to row vectors
+    return (points_cam - pair.left.t) @ pair.left.R
+
+
+def reference_partners(views: list[View], ref_index: int, count: int = REFERENCE_PARTNERS) -> list[int]:
+    """The `count` views nearest the reference view by camera centre, nearest first (indices into views)."""
+    centre = views[ref_index].centre
+    others = [i for i in range(len(views)) if i != ref_index]
+    return sorted(others, key=lambda i: (float(np.linalg.norm(views[i].centre - centre)), views[i].name))[:count]
+
+
+def _reference_disparity(views: list[View], ref_index: int, say: Callable[[str], None]):
+    """The reference view's disparity fused from its pairs with its nearest partners (fusion.py).
+
+    The reference pair (whose `left`, `right`, baseline and frame the Reconstruction carries) is the
+    reference view with the farthest of those partners to its right (else the farthest): the widest
+    baseline, the one the segmentation's depth-noise model is closest to the stereo rig's for. Each partner pair is rectified with the reference
+    view as its left image, keeping every pixel (alpha = 1), matched (measured pixels only), and its depth
+    brought into the reference pair's frame. Returns (reference RectifiedPair, float32 (H, W) disparity
+    px in it, NaN where fewer than MIN_AGREEING pairs agree; int (H, W) agreeing count; notes)."""
+    partners = reference_partners(views, ref_index)
+    # The farthest partner to the reference view's right (its images then need no turning), else the farthest.
+    on_right = [j for j in partners if _relative(views[ref_index], views[j])[1][0] < 0]
+    widest = (on_right or partners)[-1]
+    pair = rectify_pair(views[ref_index], views[widest], alpha=1.0, first_is_left=True)
+    height, width = pair.left_image.shape[:2]
+    depths, baselines, used = [], [], []
+    for number, j in enumerate(partners):
+        partner_pair = pair if j == widest else rectify_pair(views[ref_index], views[j], alpha=1.0,
+                                                            first_is_left=True)
+        span = disparity_range_from_features(partner_pair)
+        if span is None:
+            continue
+        say(f"reference view {views[ref_index].name}: dense stereo with partner {number + 1} of {len(partners)}")
+        result = compute_disparity_detailed(partner_pair.left_image, partner_pair.right_image, *span, fill=False,
+                                            full_resolution_levels=256)
+        points = points_from_disparity(result.disparity, partner_pair.intrinsics, partner_pair.baseline)
+        depths.append(depth_in_reference(pair.intrinsics.K, pair.R1, partner_pair.intrinsics.K, partner_pair.R1,
+                                         points, (width, height)))
+        baselines.append(partner_pair.baseline)
+        used.append(views[j].name)
+    if not depths:
+        raise PipelineError(f"the reference view {views[ref_index].name} could not be matched with any of its "
+                            f"partners ({', '.join(views[j].name for j in partners)})")
+    depth, count = fuse_depths(depths, baselines)
+    with np.errstate(all="ignore"):
+        disparity = np.where(np.isfinite(depth) & (depth > 0),
+                             disparity_from_depth(depth, pair.intrinsics.fx, pair.baseline), np.nan)
+    notes = [f"reference view {views[ref_index].name}: depth fused from its pairs with {', '.join(used)} "
+             f"(baselines {', '.join(f'{b:.3g}' for b in baselines)} m; a pixel kept where "
+             f"{min(MIN_AGREEING, len(depths))} agree within {100 * TOLERANCE:g} %: "
+             f"{100 * float(np.isfinite(disparity).mean()):.1f} % of pixels); reference pair "
+             f"{views[ref_index].name}-{views[widest].name}, baseline {pair.baseline:.4g} m"]
+    return pair, disparity.astype(np.float32), count, notes
 
 
 def _clean_cloud(points: np.ndarray, colors: np.ndarray, voxel_fraction: float = 0.002):
