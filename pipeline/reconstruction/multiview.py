@@ -106,9 +106,26 @@ def _relative_name(path: Path, root: Path) -> str:
         return path.name
 
 
+# SfM settings (docs/notes/multiview.md, 2026-12-18): SIFT on the image as it is (COLMAP's default first
+# octave -1 doubles it first) and at most SFM_FEATURES features per view, for speed; a fixed seed and
+# SFM_THREADS threads, so that the same images give the same poses.
+SFM_FEATURES = 4096
+SFM_FIRST_OCTAVE = 0
+SFM_THREADS = 1
+SFM_SEED = 0
+
+
 def structure_from_motion(image_dir: Path, names: list[str], dataset: Dataset, workdir: Path,
                           say: Callable[[str], None]):
-    """pycolmap SfM on the CPU; returns the largest reconstruction (pycolmap.Reconstruction)."""
+    """pycolmap SfM on the CPU: SIFT, exhaustive matching, incremental mapping.
+
+    image_dir: the folder of the views; names: their file names in it; workdir: a scratch folder (the
+    database and models are written there). With the dataset's intrinsics the camera is PINHOLE and neither
+    bundle adjustment nor the absolute-pose solver changes them. Seeded (SFM_SEED) and on SFM_THREADS
+    threads: pycolmap's RANSAC draws from per-thread generators, so more threads could give other poses.
+    Returns the largest reconstruction (pycolmap.Reconstruction); raises PipelineError if it has < 2 views.
+    """
+    pycolmap.set_random_seed(SFM_SEED)
     database = workdir / "database.db"
     reader = pycolmap.ImageReaderOptions()
     camera_mode = pycolmap.CameraMode.SINGLE
@@ -117,25 +134,35 @@ def structure_from_motion(image_dir: Path, names: list[str], dataset: Dataset, w
         reader.camera_model = "PINHOLE"
         reader.camera_params = f"{i.fx},{i.fy},{i.cx + 0.5},{i.cy + 0.5}"
     extraction = pycolmap.FeatureExtractionOptions()
-    extraction.num_threads = 2
+    extraction.num_threads = SFM_THREADS
     extraction.use_gpu = False
+    extraction.sift.max_num_features = SFM_FEATURES
+    extraction.sift.first_octave = SFM_FIRST_OCTAVE
     say(f"{dataset.name}: SIFT features of {len(names)} views")
     pycolmap.extract_features(database, image_dir, image_names=names, camera_mode=camera_mode,
                               reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
     say(f"{dataset.name}: matching")
-    pycolmap.match_exhaustive(database, device=pycolmap.Device.cpu)
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = SFM_THREADS
+    matching.use_gpu = False
+    pycolmap.match_exhaustive(database, matching_options=matching, device=pycolmap.Device.cpu)
     options = pycolmap.IncrementalPipelineOptions()
-    options.num_threads = 2
+    options.num_threads = SFM_THREADS
+    options.random_seed = SFM_SEED
+    options.mapper.num_threads = SFM_THREADS
+    options.mapper.random_seed = SFM_SEED
     if dataset.intrinsics is not None:
         options.ba_refine_focal_length = False
         options.ba_refine_principal_point = False
         options.ba_refine_extra_params = False
+        options.mapper.abs_pose_refine_focal_length = False
+        options.mapper.abs_pose_refine_extra_params = False
     say(f"{dataset.name}: incremental mapping")
     models = pycolmap.incremental_mapping(database, image_dir, workdir / "sparse", options=options)
     if not models:
         raise PipelineError(f"{dataset.root}: structure from motion registered fewer than two views "
                             f"(of {len(names)}); the images may not overlap or lack texture")
-    best = max(models.values(), key=lambda model: model.num_reg_images())
+    best = max(models.values(), key=lambda model: (model.num_reg_images(), model.num_points3D()))
     if best.num_reg_images() < 2:
         raise PipelineError(f"{dataset.root}: structure from motion registered {best.num_reg_images()} view(s) "
                             f"of {len(names)}; at least two are needed")
@@ -388,29 +415,28 @@ def _reference_disparity(views: list[View], ref_index: int, say: Callable[[str],
     brought into the reference pair's frame. Returns (reference RectifiedPair, float32 (H, W) disparity
     px in it, NaN where fewer than MIN_AGREEING pairs agree; int (H, W) agreeing count; notes)."""
     partners = reference_partners(views, ref_index)
-    # The farthest partner to the reference view's right (its images then need no turning), else the farthest.
-    on_right = [j for j in partners if _relative(views[ref_index], views[j])[1][0] < 0]
-    widest = (on_right or partners)[-1]
-    pair = rectify_pair(views[ref_index], views[widest], alpha=1.0, first_is_left=True)
-    height, width = pair.left_image.shape[:2]
-    depths, baselines, used = [], [], []
+    matched = []  # (partner index, its pair, its points in the pair's rectified left frame)
     for number, j in enumerate(partners):
-        partner_pair = pair if j == widest else rectify_pair(views[ref_index], views[j], alpha=1.0,
-                                                            first_is_left=True)
+        partner_pair = rectify_pair(views[ref_index], views[j], alpha=1.0, first_is_left=True)
         span = disparity_range_from_features(partner_pair)
         if span is None:
             continue
         say(f"reference view {views[ref_index].name}: dense stereo with partner {number + 1} of {len(partners)}")
         result = compute_disparity_detailed(partner_pair.left_image, partner_pair.right_image, *span, fill=False,
-                                            full_resolution_levels=256)
-        points = points_from_disparity(result.disparity, partner_pair.intrinsics, partner_pair.baseline)
-        depths.append(depth_in_reference(pair.intrinsics.K, pair.R1, partner_pair.intrinsics.K, partner_pair.R1,
-                                         points, (width, height)))
-        baselines.append(partner_pair.baseline)
-        used.append(views[j].name)
-    if not depths:
+                                            min_texture=MIN_TEXTURE, full_resolution_levels=256)
+        matched.append((j, partner_pair,
+                        points_from_disparity(result.disparity, partner_pair.intrinsics, partner_pair.baseline)))
+    if not matched:
         raise PipelineError(f"the reference view {views[ref_index].name} could not be matched with any of its "
                             f"partners ({', '.join(views[j].name for j in partners)})")
+    # The farthest matched partner to the reference view's right (its images need no turning), else the farthest.
+    on_right = [m for m in matched if _relative(views[ref_index], views[m[0]])[1][0] < 0]
+    widest, pair, _ = (on_right or matched)[-1]
+    height, width = pair.left_image.shape[:2]
+    depths = [depth_in_reference(pair.intrinsics.K, pair.R1, other.intrinsics.K, other.R1, points, (width, height))
+              for _, other, points in matched]
+    baselines = [other.baseline for _, other, _ in matched]
+    used = [views[j].name for j, _, _ in matched]
     depth, count = fuse_depths(depths, baselines)
     with np.errstate(all="ignore"):
         disparity = np.where(np.isfinite(depth) & (depth > 0),
