@@ -200,3 +200,25 @@ def test_rendered_multiview_without_the_model_lands_in_the_arm_frame():
             assert np.linalg.norm(point - rock.centroid_arm_m) < max(rock.length_m, 0.1)
             checked += 1
     assert checked >= len(ds.truth) // 2
+
+
+@pytest.mark.slow
+def test_structure_from_motion_gives_byte_identical_results(tmp_path):
+    """The same images twice through SfM and the whole run: the same results.json, byte for byte (pycolmap is
+    seeded and runs on one thread; two unseeded runs of a 13-view set had found other rocks)."""
+    import shutil
+
+    if not (RENDERED_MULTIVIEW / "dataset.toml").is_file():
+        pytest.skip("datasets/rendered/rover-multiview is absent: run `make datasets`")
+    copy = tmp_path / "rover-multiview-sfm"
+    shutil.copytree(RENDERED_MULTIVIEW, copy, ignore=shutil.ignore_patterns("sparse"))
+    toml = (copy / "dataset.toml").read_text()
+    (copy / "dataset.toml").write_text("\n".join(line for line in toml.splitlines() if not line.startswith("model")))
+    outputs = []
+    for run in ("first", "second"):
+        completed = subprocess.run([sys.executable, "-m", "reports", "run", str(copy), "--out", str(tmp_path / run),
+                                    "--no-progress"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+        assert completed.returncode == 0, completed.stderr[-2000:]
+        outputs.append((tmp_path / run / copy.name / "results.json").read_bytes())
+    assert b"structure from motion" in outputs[0]
+    assert outputs[0] == outputs[1]

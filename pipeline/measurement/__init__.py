@@ -11,8 +11,8 @@ from pipeline.measurement.five_point import (FivePoints, FivePointSize, five_poi
                                              select_five_points)
 from pipeline.measurement.geometry import distance_cm, in_rigid_workspace, orientation_deg
 from pipeline.measurement.science import assign_science
-from pipeline.measurement.study import (evaluate_rendered, evaluate_scene, match_by_centroid, match_by_labels,
-                                        rendered_stereo_scenes, sizing_study, target_row)
+from pipeline.measurement.study import (evaluate_multiview, evaluate_rendered, evaluate_scene, match_by_centroid,
+                                        match_by_labels, rendered_stereo_scenes, sizing_study, target_row)
 from pipeline.measurement.targets import Target, TargetList, measure_targets
 from pipeline.segmentation.footprint import CloudSize, cloud_size
 
@@ -20,5 +20,5 @@ __all__ = [
     "measure_targets", "Target", "TargetList", "FivePoints", "FivePointSize", "five_point_size",
     "select_five_points", "match_along_epipolar", "distance_cm", "orientation_deg", "in_rigid_workspace",
     "assign_science", "sizing_study", "target_row", "match_by_labels", "match_by_centroid", "evaluate_scene",
-    "evaluate_rendered", "rendered_stereo_scenes", "CloudSize", "cloud_size",
+    "evaluate_rendered", "evaluate_multiview", "rendered_stereo_scenes", "CloudSize", "cloud_size",
 ]

@@ -309,6 +309,36 @@ def evaluate_rendered(datasets, *, true_disparity: bool, min_visible_px: int = 4
     }
 
 
+def evaluate_multiview(rec, min_visible_px: int = 400) -> dict:
+    """Segment, size and score one multi-view Reconstruction of a rendered set against its truth.
+
+    rec: from `pipeline.reconstruction.reconstruct` of a rendered 'colmap' set (labels.png and truth.json are
+    in the reference image's pixels; they are carried into `rec.left` by `rec.left_from_dataset_H`, nearest
+    neighbour). Returns `evaluate_scene`'s dict; each row also has `centroid_error_cm`, the 3-D distance (cm,
+    arm frame) of the point-cloud centroid from the true one. No `seen_by_right`: a set has many views.
+    """
+    import cv2
+
+    from pipeline.segmentation.segment import segment_rocks
+    from pipeline.segmentation.silhouette import refine_rock_tops
+    from pipeline.measurement.targets import measure_targets
+
+    segmentation = segment_rocks(rec)
+    rec, segmentation = refine_rock_tops(rec, segmentation)
+    targets = measure_targets(rec, segmentation)
+    labels = _read_labels(rec.dataset.labels)
+    if rec.left_from_dataset_H is not None:
+        labels = cv2.warpPerspective(labels, rec.left_from_dataset_H, (rec.left.shape[1], rec.left.shape[0]),
+                                     flags=cv2.INTER_NEAREST)
+    result = evaluate_scene(targets, labels, rec.dataset.truth, min_visible_px)
+    by_id = {int(t.id): t for t in targets}
+    truth = {int(t.id): t for t in rec.dataset.truth}
+    for row in result["rows"]:
+        error = np.asarray(by_id[row["target_id"]].centroid_arm_m) - truth[row["truth_id"]].centroid_arm_m
+        row["centroid_error_cm"] = 100.0 * float(np.linalg.norm(error))
+    return result
+
+
 def _read_labels(path) -> np.ndarray:
     """labels.png as uint16 (one rock id per pixel)."""
     import cv2

@@ -6,14 +6,17 @@ reconstruction for a set of views; `reconstruct.py` calls it. What was chosen an
 open problems: docs/notes/multiview.md.
 
 - Known poses (`model = "sparse/0"`): read with pycolmap; no SfM.
-- No model: pycolmap SIFT extraction, exhaustive matching and incremental mapping on the CPU; the metric
-  scale comes from the known distance `baseline_m` between the reference and baseline images' centres.
-- Densify: each view with its nearest neighbours (by camera centre) is rectified from the two poses
-  (cv2.stereoRectify) and matched by pipeline.reconstruction.stereo (measured pixels only: a fused cloud has
-  no use for filled holes); the search range comes from SIFT matches of the rectified pair that lie on one
-  row. The dense matching is this SGBM on the CPU only; pycolmap's patch_match_stereo is not used.
-- The result is a Reconstruction whose `left` is the reference view rectified with its partner (the
-  baseline image when given); `cloud_points` holds the fused cloud in that camera's frame.
+- No model: pycolmap SIFT extraction, exhaustive matching and incremental mapping on the CPU, seeded and on
+  one thread (the same images give the same poses); the metric scale comes from the known distance
+  `baseline_m` between the reference and baseline images' centres.
+- The reference view's depth (what segmentation and measurement read): the reference view is paired with
+  each of its REFERENCE_PARTNERS nearest views, each pair rectified with it as the left image and matched
+  (measured pixels only), and the depths merged where they agree (fusion.py). The reference pair (the
+  Reconstruction's `left`, `right`, baseline and frame) is the widest of those pairs to its right.
+- The fused cloud: each view with its nearest neighbours (by camera centre) rectified from the two poses
+  (cv2.stereoRectify) and matched by pipeline.reconstruction.stereo; the search range comes from SIFT
+  matches of the rectified pair that lie on one row; plus the reference view's fused depth. The dense
+  matching is this SGBM on the CPU only; pycolmap's patch_match_stereo (CUDA) is not used.
 
 Import order matters: importing pycolmap before cv2 has crashed cv2.imwrite of PNGs, so cv2 comes first.
 """
@@ -303,10 +306,13 @@ def _pair_points_world(pair: RectifiedPair, low: int, count: int) -> tuple[np.nd
 def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Reconstruction:
     """The Reconstruction of a multi-view set (module docstring); `say` receives progress messages.
 
-    `left`, `disparity` and `points_camera` (metres) are those of the reference pair, in the rectified
-    reference camera's frame; `cloud_points` is the fused cloud of every pair in that frame;
-    `T_world_from_camera` maps it to the model's world frame (metric after SfM scaling). Raises
-    PipelineError when fewer than two views are given or posed, or the reference pair cannot be matched.
+    `left`, `right`, `intrinsics` and `baseline_m` are those of the reference pair (the reference view
+    rectified with its widest partner); `disparity` (px, NaN where the partners gave no agreeing depth) and
+    `points_camera` (metres) are the reference view's fused depth (fusion.py) expressed in that pair, in the
+    rectified reference camera's frame; `measured` is True wherever there is a disparity (nothing is
+    filled). `cloud_points` is the fused cloud of every pair in that frame; `T_world_from_camera` maps it
+    to the model's world frame (metric after SfM scaling). Raises PipelineError when fewer than two views
+    are given or posed, or the reference view matches none of its partners.
     """
     if len(dataset.images) < 2:
         raise PipelineError(f"{dataset.toml_path}: [camera] images: a multi-view set needs at least two images, "
@@ -334,10 +340,12 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
             model = structure_from_motion(image_dir, sorted(p.name for p in paths.values()), dataset,
                                           Path(workdir), say)
             views = _views_from_reconstruction(model, images, dataset)
+            residual = float(model.compute_mean_reprojection_error())
         scale = metric_scale(views, reference, baseline_name, dataset.baseline_m)
         views = [View(v.name, v.image, v.K, v.R, v.t * scale) for v in views]
         notes.append(f"poses from pycolmap structure from motion: {len(views)} of {len(paths)} views registered, "
-                     f"metric scale {scale:.4g} from the {dataset.baseline_m} m baseline {reference}-{baseline_name}")
+                     f"mean reprojection error {residual:.3f} px, metric scale {scale:.4g} from the "
+                     f"{dataset.baseline_m} m baseline {reference}-{baseline_name}")
     if len(views) < 2:
         raise PipelineError(f"{dataset.root}: fewer than two views registered ({len(views)}); cannot reconstruct")
     by_name = {view.name: i for i, view in enumerate(views)}

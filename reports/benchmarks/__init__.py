@@ -16,4 +16,5 @@ TOPICS: dict[str, str] = {
     "fuzzy_study": "fuzzy_study",
     "rocks": "rocks",
     "pds": "pds",
+    "multiview": "multiview",
 }
