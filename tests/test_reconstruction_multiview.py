@@ -219,6 +219,8 @@ def test_structure_from_motion_gives_byte_identical_results(tmp_path):
         completed = subprocess.run([sys.executable, "-m", "reports", "run", str(copy), "--out", str(tmp_path / run),
                                     "--no-progress"], cwd=ROOT, capture_output=True, text=True, timeout=600)
         assert completed.returncode == 0, completed.stderr[-2000:]
-        outputs.append((tmp_path / run / copy.name / "results.json").read_bytes())
+        written = sorted((tmp_path / run).glob("*/results.json"))  # DIR/<dataset name>/results.json
+        assert len(written) == 1
+        outputs.append(written[0].read_bytes())
     assert b"structure from motion" in outputs[0]
     assert outputs[0] == outputs[1]
