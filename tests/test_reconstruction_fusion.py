@@ -23,14 +23,16 @@ def test_fusion_rejects_the_pair_that_disagrees_and_weights_by_baseline():
     assert count[1, 2] == 2 and (count[keep] == 3).all()
 
 
-def test_fusion_keeps_a_lone_depth_and_drops_pixels_where_pairs_disagree():
+def test_fusion_needs_two_agreeing_pairs_unless_there_is_only_one():
     a = np.array([[1.0, 1.0, np.nan], [1.0, np.nan, np.nan]])
     b = np.array([[1.5, np.nan, np.nan], [1.0, 2.0, np.nan]])
     depth, count = fuse_depths([a, b], [0.2, 0.2])
     assert np.isnan(depth[0, 0])                  # two pairs, 50 % apart: neither is trusted
-    assert depth[0, 1] == 1.0 and depth[1, 1] == 2.0  # only one pair saw it: its depth stands
+    assert np.isnan(depth[0, 1]) and np.isnan(depth[1, 1]) and count[0, 1] == 1  # one pair alone: not enough
     assert depth[1, 0] == 1.0 and count[1, 0] == 2
     assert np.isnan(depth[0, 2]) and count[0, 2] == 0
+    single, _ = fuse_depths([a], [0.2])           # a set with one partner: its depth is all there is
+    np.testing.assert_array_equal(single, a.astype(np.float32))
 
 
 def _rotation_y(degrees: float) -> np.ndarray:

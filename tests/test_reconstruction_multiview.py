@@ -76,8 +76,8 @@ def test_temple_cloud_reprojects_onto_the_silhouette(temple):
 def test_temple_reference_view_disparity_and_pixel_mapping(temple):
     ds, rec = temple
     assert rec.disparity.shape == rec.left.shape[:2]
-    # The temple (grey > 20 in `left`) has an estimate, the black backdrop none (figures of 2026-12-18: 87 % and
-    # 0.16 %; the single reference pair before: 81 % and 0.18 %).
+    # The temple (grey > 20 in `left`) has an estimate, the black backdrop none (figures of 2026-12-18: 82 % and
+    # 0.08 %; the single reference pair before: 81 % and 0.18 %).
     gray = cv2.cvtColor(rec.left, cv2.COLOR_RGB2GRAY)
     silhouette = gray > 20
     near = cv2.dilate(silhouette.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0

@@ -8,8 +8,8 @@ view as its left image; all of them share the reference camera's centre, so a pi
 rectified reference image maps to another's by a homography (no parallax) and its point by a rotation.
 
 Merging: per pixel, the median of the partners' depths; the depths within `tolerance` (relative) of it
-are kept and averaged with weights baseline^2 (depth noise falls as 1/baseline); a pixel that two or
-more pairs measured needs `min_agreeing` such depths, one that only one pair measured keeps its depth. Figures and the seeds that set the defaults: docs/notes/multiview.md.
+are kept and averaged with weights baseline^2 (depth noise falls as 1/baseline); a pixel needs
+`min_agreeing` such depths. Figures and the seeds that set the defaults: docs/notes/multiview.md.
 """
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def fuse_depths(depths: list[np.ndarray], baselines: list[float], tolerance: flo
     """Merge depth maps of one view (module docstring).
 
     depths: float (H, W) metres, NaN where a pair has none; baselines: each pair's baseline, metres.
-    min_agreeing is capped at the number of maps with a depth at the pixel. Returns (depth float32 (H, W), NaN where too few agree;
+    min_agreeing is capped at the number of maps. Returns (depth float32 (H, W), NaN where too few agree;
     count int (H, W), how many maps agreed).
     """
     stack = np.stack([np.asarray(d, dtype=np.float64) for d in depths])
@@ -63,9 +63,9 @@ def fuse_depths(depths: list[np.ndarray], baselines: list[float], tolerance: flo
     weights = np.asarray(baselines, dtype=np.float64)[:, None, None] ** 2 * agree
     total = weights.sum(axis=0)
     count = agree.sum(axis=0)
-    # A pixel that only one pair measured keeps that depth (nothing speaks against it); where two or more did,
-    # min_agreeing of them must agree.
-    need = np.clip(counts, 1, max(1, int(min_agreeing)))
+    # Even a pixel that only one pair measured needs min_agreeing: a lone depth is more often a mismatch at an
+    # occlusion than a surface one view alone sees (docs/notes/multiview.md: false targets, tuning seeds).
+    need = max(1, min(int(min_agreeing), len(depths)))
     with np.errstate(all="ignore"):
         fused = np.where((count >= need) & (total > 0), (np.where(agree, stack, 0.0) * weights).sum(axis=0) / total,
                          np.nan)
