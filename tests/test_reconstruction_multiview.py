@@ -13,6 +13,7 @@ import datasets
 from pipeline.errors import PipelineError
 from pipeline.reconstruction import reconstruct
 from pipeline.reconstruction import transform_points
+from reports.benchmarks.multiview import _umeyama  # similarity (s, R, t): target ~ s R source + t
 
 ROOT = Path(__file__).resolve().parents[1]
 TEMPLE = ROOT / "datasets" / "mview_templeRing_subset"
@@ -121,19 +122,6 @@ def test_views_that_do_not_register_are_an_error(tmp_path):
     ds = _colmap_dataset(tmp_path, noise)
     with pytest.raises(PipelineError, match="fewer than two views|registered"):
         reconstruct(ds)
-
-
-def _umeyama(source: np.ndarray, target: np.ndarray):
-    """Similarity (s, R, t) with target ~ s R source + t (least squares)."""
-    mu_s, mu_t = source.mean(0), target.mean(0)
-    a, b = source - mu_s, target - mu_t
-    U, S, Vt = np.linalg.svd(b.T @ a / len(source))
-    D = np.eye(3)
-    if np.linalg.det(U @ Vt) < 0:
-        D[2, 2] = -1
-    R = U @ D @ Vt
-    s = np.trace(np.diag(S) @ D) / a.var(0).sum()
-    return s, R, mu_t - s * R @ mu_s
 
 
 @pytest.mark.slow
