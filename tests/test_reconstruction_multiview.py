@@ -13,6 +13,7 @@ import datasets
 from pipeline.errors import PipelineError
 from pipeline.reconstruction import reconstruct
 from pipeline.reconstruction import transform_points
+from reports.benchmarks.multiview import _umeyama  # similarity (s, R, t): target ~ s R source + t
 
 ROOT = Path(__file__).resolve().parents[1]
 TEMPLE = ROOT / "datasets" / "mview_templeRing_subset"
@@ -76,7 +77,13 @@ def test_temple_cloud_reprojects_onto_the_silhouette(temple):
 def test_temple_reference_view_disparity_and_pixel_mapping(temple):
     ds, rec = temple
     assert rec.disparity.shape == rec.left.shape[:2]
-    assert np.isfinite(rec.disparity).mean() > 0.1  # the temple; the black backdrop has no estimate
+    # The temple (grey > 20 in `left`) has an estimate, the black backdrop none (figures of 2026-12-18: 82 % and
+    # 0.08 %; the single reference pair before: 81 % and 0.18 %).
+    gray = cv2.cvtColor(rec.left, cv2.COLOR_RGB2GRAY)
+    silhouette = gray > 20
+    near = cv2.dilate(silhouette.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+    finite = np.isfinite(rec.disparity)
+    assert finite[silhouette].mean() > 0.75 and finite[~near].mean() < 0.01
     assert rec.left_from_dataset_H is not None and not rec.approximate
     # `left` is the reference view (rectified): its pixels, mapped, show what the reference image shows.
     reference = datasets.read_image(ds.reference_image, grayscale=True).astype(np.float64)
@@ -115,19 +122,6 @@ def test_views_that_do_not_register_are_an_error(tmp_path):
     ds = _colmap_dataset(tmp_path, noise)
     with pytest.raises(PipelineError, match="fewer than two views|registered"):
         reconstruct(ds)
-
-
-def _umeyama(source: np.ndarray, target: np.ndarray):
-    """Similarity (s, R, t) with target ~ s R source + t (least squares)."""
-    mu_s, mu_t = source.mean(0), target.mean(0)
-    a, b = source - mu_s, target - mu_t
-    U, S, Vt = np.linalg.svd(b.T @ a / len(source))
-    D = np.eye(3)
-    if np.linalg.det(U @ Vt) < 0:
-        D[2, 2] = -1
-    R = U @ D @ Vt
-    s = np.trace(np.diag(S) @ D) / a.var(0).sum()
-    return s, R, mu_t - s * R @ mu_s
 
 
 @pytest.mark.slow
@@ -194,3 +188,27 @@ def test_rendered_multiview_without_the_model_lands_in_the_arm_frame():
             assert np.linalg.norm(point - rock.centroid_arm_m) < max(rock.length_m, 0.1)
             checked += 1
     assert checked >= len(ds.truth) // 2
+
+
+@pytest.mark.slow
+def test_structure_from_motion_gives_byte_identical_results(tmp_path):
+    """The same images twice through SfM and the whole run: the same results.json, byte for byte (pycolmap is
+    seeded and runs on one thread; two unseeded runs of a 13-view set had found other rocks)."""
+    import shutil
+
+    if not (RENDERED_MULTIVIEW / "dataset.toml").is_file():
+        pytest.skip("datasets/rendered/rover-multiview is absent: run `make datasets`")
+    copy = tmp_path / "rover-multiview-sfm"
+    shutil.copytree(RENDERED_MULTIVIEW, copy, ignore=shutil.ignore_patterns("sparse"))
+    toml = (copy / "dataset.toml").read_text()
+    (copy / "dataset.toml").write_text("\n".join(line for line in toml.splitlines() if not line.startswith("model")))
+    outputs = []
+    for run in ("first", "second"):
+        completed = subprocess.run([sys.executable, "-m", "reports", "run", str(copy), "--out", str(tmp_path / run),
+                                    "--no-progress"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+        assert completed.returncode == 0, completed.stderr[-2000:]
+        written = sorted((tmp_path / run).glob("*/results.json"))  # DIR/<dataset name>/results.json
+        assert len(written) == 1
+        outputs.append(written[0].read_bytes())
+    assert b"structure from motion" in outputs[0]
+    assert outputs[0] == outputs[1]

@@ -6,14 +6,17 @@ reconstruction for a set of views; `reconstruct.py` calls it. What was chosen an
 open problems: docs/notes/multiview.md.
 
 - Known poses (`model = "sparse/0"`): read with pycolmap; no SfM.
-- No model: pycolmap SIFT extraction, exhaustive matching and incremental mapping on the CPU; the metric
-  scale comes from the known distance `baseline_m` between the reference and baseline images' centres.
-- Densify: each view with its nearest neighbours (by camera centre) is rectified from the two poses
-  (cv2.stereoRectify) and matched by pipeline.reconstruction.stereo (measured pixels only: a fused cloud has
-  no use for filled holes); the search range comes from SIFT matches of the rectified pair that lie on one
-  row. The dense matching is this SGBM on the CPU only; pycolmap's patch_match_stereo is not used.
-- The result is a Reconstruction whose `left` is the reference view rectified with its partner (the
-  baseline image when given); `cloud_points` holds the fused cloud in that camera's frame.
+- No model: pycolmap SIFT extraction, exhaustive matching and incremental mapping on the CPU, seeded and on
+  one thread (the same images give the same poses); the metric scale comes from the known distance
+  `baseline_m` between the reference and baseline images' centres.
+- The reference view's depth (what segmentation and measurement read): the reference view is paired with
+  each of its REFERENCE_PARTNERS nearest views, each pair rectified with it as the left image and matched
+  (measured pixels only), and the depths merged where they agree (fusion.py). The reference pair (the
+  Reconstruction's `left`, `right`, baseline and frame) is the widest of those pairs to its right.
+- The fused cloud: each view with its nearest neighbours (by camera centre) rectified from the two poses
+  (cv2.stereoRectify) and matched by pipeline.reconstruction.stereo; the search range comes from SIFT
+  matches of the rectified pair that lie on one row; plus the reference view's fused depth. The dense
+  matching is this SGBM on the CPU only; pycolmap's patch_match_stereo (CUDA) is not used.
 
 Import order matters: importing pycolmap before cv2 has crashed cv2.imwrite of PNGs, so cv2 comes first.
 """
@@ -34,12 +37,15 @@ from pipeline.reconstruction.cloud import points_from_disparity
 from pipeline.errors import PipelineError
 from pipeline.reconstruction.types import Reconstruction
 from pipeline.reconstruction.rectify import match_features
-from pipeline.reconstruction.stereo import compute_disparity_detailed
+from pipeline.reconstruction.fusion import MIN_AGREEING, TOLERANCE, depth_in_reference, fuse_depths
+from pipeline.reconstruction.stereo import compute_disparity_detailed, disparity_from_depth
 
 
 # Fused clouds want few, sure points: SGBM's uniqueness test on, no matches on blank patches (grey std, 0..255).
 UNIQUENESS = 10
 MIN_TEXTURE = 3.0
+# The reference view's depth is fused from its pairs with this many nearest views (docs/notes/multiview.md).
+REFERENCE_PARTNERS = 6
 
 
 @dataclass
@@ -103,9 +109,26 @@ def _relative_name(path: Path, root: Path) -> str:
         return path.name
 
 
+# SfM settings (docs/notes/multiview.md, 2026-12-18): SIFT on the image as it is (COLMAP's default first
+# octave -1 doubles it first) and at most SFM_FEATURES features per view, for speed; a fixed seed and
+# SFM_THREADS threads, so that the same images give the same poses.
+SFM_FEATURES = 4096
+SFM_FIRST_OCTAVE = 0
+SFM_THREADS = 1
+SFM_SEED = 0
+
+
 def structure_from_motion(image_dir: Path, names: list[str], dataset: Dataset, workdir: Path,
                           say: Callable[[str], None]):
-    """pycolmap SfM on the CPU; returns the largest reconstruction (pycolmap.Reconstruction)."""
+    """pycolmap SfM on the CPU: SIFT, exhaustive matching, incremental mapping.
+
+    image_dir: the folder of the views; names: their file names in it; workdir: a scratch folder (the
+    database and models are written there). With the dataset's intrinsics the camera is PINHOLE and neither
+    bundle adjustment nor the absolute-pose solver changes them. Seeded (SFM_SEED) and on SFM_THREADS
+    threads: pycolmap's RANSAC draws from per-thread generators, so more threads could give other poses.
+    Returns the largest reconstruction (pycolmap.Reconstruction); raises PipelineError if it has < 2 views.
+    """
+    pycolmap.set_random_seed(SFM_SEED)
     database = workdir / "database.db"
     reader = pycolmap.ImageReaderOptions()
     camera_mode = pycolmap.CameraMode.SINGLE
@@ -114,25 +137,35 @@ def structure_from_motion(image_dir: Path, names: list[str], dataset: Dataset, w
         reader.camera_model = "PINHOLE"
         reader.camera_params = f"{i.fx},{i.fy},{i.cx + 0.5},{i.cy + 0.5}"
     extraction = pycolmap.FeatureExtractionOptions()
-    extraction.num_threads = 2
+    extraction.num_threads = SFM_THREADS
     extraction.use_gpu = False
+    extraction.sift.max_num_features = SFM_FEATURES
+    extraction.sift.first_octave = SFM_FIRST_OCTAVE
     say(f"{dataset.name}: SIFT features of {len(names)} views")
     pycolmap.extract_features(database, image_dir, image_names=names, camera_mode=camera_mode,
                               reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
     say(f"{dataset.name}: matching")
-    pycolmap.match_exhaustive(database, device=pycolmap.Device.cpu)
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = SFM_THREADS
+    matching.use_gpu = False
+    pycolmap.match_exhaustive(database, matching_options=matching, device=pycolmap.Device.cpu)
     options = pycolmap.IncrementalPipelineOptions()
-    options.num_threads = 2
+    options.num_threads = SFM_THREADS
+    options.random_seed = SFM_SEED
+    options.mapper.num_threads = SFM_THREADS
+    options.mapper.random_seed = SFM_SEED
     if dataset.intrinsics is not None:
         options.ba_refine_focal_length = False
         options.ba_refine_principal_point = False
         options.ba_refine_extra_params = False
+        options.mapper.abs_pose_refine_focal_length = False
+        options.mapper.abs_pose_refine_extra_params = False
     say(f"{dataset.name}: incremental mapping")
     models = pycolmap.incremental_mapping(database, image_dir, workdir / "sparse", options=options)
     if not models:
         raise PipelineError(f"{dataset.root}: structure from motion registered fewer than two views "
                             f"(of {len(names)}); the images may not overlap or lack texture")
-    best = max(models.values(), key=lambda model: model.num_reg_images())
+    best = max(models.values(), key=lambda model: (model.num_reg_images(), model.num_points3D()))
     if best.num_reg_images() < 2:
         raise PipelineError(f"{dataset.root}: structure from motion registered {best.num_reg_images()} view(s) "
                             f"of {len(names)}; at least two are needed")
@@ -267,18 +300,19 @@ def _pair_points_world(pair: RectifiedPair, low: int, count: int) -> tuple[np.nd
     # Only pixels with a point: MIN_TEXTURE has already left a blank backdrop (a turntable set's black) unmatched.
     points_rect = points[valid].astype(np.float64)
     colors = pair.left_image[valid]
-    points_cam = points_rect @ pair.R1  # R1^T applied to row vectors
-    points_world = (points_cam - pair.left.t) @ pair.left.R
-    return points_world, colors, result
+    return _rect_to_world(pair, points_rect), colors, result
 
 
 def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Reconstruction:
     """The Reconstruction of a multi-view set (module docstring); `say` receives progress messages.
 
-    `left`, `disparity` and `points_camera` (metres) are those of the reference pair, in the rectified
-    reference camera's frame; `cloud_points` is the fused cloud of every pair in that frame;
-    `T_world_from_camera` maps it to the model's world frame (metric after SfM scaling). Raises
-    PipelineError when fewer than two views are given or posed, or the reference pair cannot be matched.
+    `left`, `right`, `intrinsics` and `baseline_m` are those of the reference pair (the reference view
+    rectified with its widest partner); `disparity` (px, NaN where the partners gave no agreeing depth) and
+    `points_camera` (metres) are the reference view's fused depth (fusion.py) expressed in that pair, in the
+    rectified reference camera's frame; `measured` is True wherever there is a disparity (nothing is
+    filled). `cloud_points` is the fused cloud of every pair in that frame; `T_world_from_camera` maps it
+    to the model's world frame (metric after SfM scaling). Raises PipelineError when fewer than two views
+    are given or posed, or the reference view matches none of its partners.
     """
     if len(dataset.images) < 2:
         raise PipelineError(f"{dataset.toml_path}: [camera] images: a multi-view set needs at least two images, "
@@ -306,57 +340,45 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
             model = structure_from_motion(image_dir, sorted(p.name for p in paths.values()), dataset,
                                           Path(workdir), say)
             views = _views_from_reconstruction(model, images, dataset)
+            residual = float(model.compute_mean_reprojection_error())
         scale = metric_scale(views, reference, baseline_name, dataset.baseline_m)
         views = [View(v.name, v.image, v.K, v.R, v.t * scale) for v in views]
         notes.append(f"poses from pycolmap structure from motion: {len(views)} of {len(paths)} views registered, "
-                     f"metric scale {scale:.4g} from the {dataset.baseline_m} m baseline {reference}-{baseline_name}")
+                     f"mean reprojection error {residual:.3f} px, metric scale {scale:.4g} from the "
+                     f"{dataset.baseline_m} m baseline {reference}-{baseline_name}")
     if len(views) < 2:
         raise PipelineError(f"{dataset.root}: fewer than two views registered ({len(views)}); cannot reconstruct")
     by_name = {view.name: i for i, view in enumerate(views)}
     if reference not in by_name:
         raise PipelineError(f"{dataset.root}: the reference image {reference} has no pose")
 
-    pairs = neighbour_pairs(views)
     ref_index = by_name[reference]
-    partner = by_name.get(baseline_name) if baseline_name in by_name else None
-    if partner is None:
-        partner = next(j if i == ref_index else i for i, j in pairs if ref_index in (i, j))
-    if (min(ref_index, partner), max(ref_index, partner)) not in pairs:
-        pairs.append((min(ref_index, partner), max(ref_index, partner)))
-
+    pair, disparity, count, fused_notes = _reference_disparity(views, ref_index, say)
+    notes += fused_notes
+    # The fused cloud: every neighbour pair (only valid pixels) and the reference view's fused depth.
     all_points, all_colors = [], []
-    reference_result = None
+    pairs = neighbour_pairs(views)
     for number, (i, j) in enumerate(pairs):
-        is_reference = {i, j} == {ref_index, partner}
-        # The reference pair keeps every pixel of the reference view (its pixels are what science targets,
-        # truth and results name); the others keep only valid pixels.
-        if is_reference:  # the reference view must be the left one: its pixels are the dataset's
-            first, second = (i, j) if i == ref_index else (j, i)
-            pair = rectify_pair(views[first], views[second], alpha=1.0, first_is_left=True)
-        else:
-            pair = rectify_pair(views[i], views[j])
-        span = disparity_range_from_features(pair)
+        other = rectify_pair(views[i], views[j])
+        span = disparity_range_from_features(other)
         if span is None:
             notes.append(f"pair {views[i].name}-{views[j].name} skipped: too few matches for a disparity range")
             continue
         say(f"{dataset.name}: dense stereo, pair {number + 1} of {len(pairs)}")
-        points_world, colors, result = _pair_points_world(pair, *span)
+        points_world, colors, _ = _pair_points_world(other, *span)
         all_points.append(points_world)
         all_colors.append(colors)
-        if is_reference:
-            reference_result = (pair, result, span)
-    if reference_result is None:
-        raise PipelineError(f"{dataset.root}: the reference pair {reference}-{views[partner].name} could not be "
-                            "rectified and matched")
-    pair, result, span = reference_result
+    points_camera = points_from_disparity(disparity, pair.intrinsics, pair.baseline)
+    measured = np.isfinite(disparity)
+    all_points.append(_rect_to_world(pair, points_camera[measured].astype(np.float64)))
+    all_colors.append(pair.left_image[measured])
     # The fused cloud in the frame of the rectified reference view (p_rect = R1 (R p_world + t)).
     fused = np.concatenate(all_points)
     colors = np.concatenate(all_colors)
     fused_rect = (fused @ pair.left.R.T + pair.left.t) @ pair.R1.T
     fused_rect, colors = _clean_cloud(fused_rect, colors)
-    notes.append(f"fused {len(fused_rect)} points from {len(all_points)} rectified view pairs "
-                 f"(reference pair disparity {span[0]}..{span[0] + span[1]} px)")
-    points_camera = points_from_disparity(result.disparity, pair.intrinsics, pair.baseline)
+    notes.append(f"fused {len(fused_rect)} points from {len(all_points) - 1} rectified view pairs and the "
+                 "reference view's fused depth")
     T_world_from_rect = np.eye(4)
     T_world_from_rect[:3, :3] = pair.left.R.T @ pair.R1.T
     T_world_from_rect[:3, 3] = -pair.left.R.T @ pair.left.t
@@ -371,11 +393,68 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
             T_arm = np.asarray(dataset.arm.T_arm_from_camera) @ T_rect
     return Reconstruction(
         dataset=dataset, left=pair.left_image, right=pair.right_image, intrinsics=pair.intrinsics,
-        baseline_m=pair.baseline, doffs=0.0, disparity=result.disparity, points_camera=points_camera,
+        baseline_m=pair.baseline, doffs=0.0, disparity=disparity, points_camera=points_camera,
         T_arm_from_camera=T_arm, approximate=False, notes=notes, left_from_dataset_H=pair.H_left,
-        confidence=result.confidence, measured=result.measured, cloud_points=fused_rect.astype(np.float32),
+        confidence=measured.astype(np.float32), measured=measured, cloud_points=fused_rect.astype(np.float32),
         cloud_colors=colors,
         T_world_from_camera=T_world_from_rect)
+
+
+def _rect_to_world(pair: RectifiedPair, points_rect: np.ndarray) -> np.ndarray:
+    """(N, 3) points in a pair's rectified left frame -> the model's world frame."""
+    points_cam = points_rect @ pair.R1  # R1^T applied to row vectors
+    return (points_cam - pair.left.t) @ pair.left.R
+
+
+def reference_partners(views: list[View], ref_index: int, count: int = REFERENCE_PARTNERS) -> list[int]:
+    """The `count` views nearest the reference view by camera centre, nearest first (indices into views)."""
+    centre = views[ref_index].centre
+    others = [i for i in range(len(views)) if i != ref_index]
+    return sorted(others, key=lambda i: (float(np.linalg.norm(views[i].centre - centre)), views[i].name))[:count]
+
+
+def _reference_disparity(views: list[View], ref_index: int, say: Callable[[str], None]):
+    """The reference view's disparity fused from its pairs with its nearest partners (fusion.py).
+
+    The reference pair (whose `left`, `right`, baseline and frame the Reconstruction carries) is the
+    reference view with the farthest of those partners to its right (else the farthest): the widest
+    baseline, the one the segmentation's depth-noise model is closest to the stereo rig's for. Each partner pair is rectified with the reference
+    view as its left image, keeping every pixel (alpha = 1), matched (measured pixels only), and its depth
+    brought into the reference pair's frame. Returns (reference RectifiedPair, float32 (H, W) disparity
+    px in it, NaN where fewer than MIN_AGREEING pairs agree; int (H, W) agreeing count; notes)."""
+    partners = reference_partners(views, ref_index)
+    matched = []  # (partner index, its pair, its points in the pair's rectified left frame)
+    for number, j in enumerate(partners):
+        partner_pair = rectify_pair(views[ref_index], views[j], alpha=1.0, first_is_left=True)
+        span = disparity_range_from_features(partner_pair)
+        if span is None:
+            continue
+        say(f"reference view {views[ref_index].name}: dense stereo with partner {number + 1} of {len(partners)}")
+        result = compute_disparity_detailed(partner_pair.left_image, partner_pair.right_image, *span, fill=False,
+                                            min_texture=MIN_TEXTURE, full_resolution_levels=256)
+        matched.append((j, partner_pair,
+                        points_from_disparity(result.disparity, partner_pair.intrinsics, partner_pair.baseline)))
+    if not matched:
+        raise PipelineError(f"the reference view {views[ref_index].name} could not be matched with any of its "
+                            f"partners ({', '.join(views[j].name for j in partners)})")
+    # The farthest matched partner to the reference view's right (its images need no turning), else the farthest.
+    on_right = [m for m in matched if _relative(views[ref_index], views[m[0]])[1][0] < 0]
+    widest, pair, _ = (on_right or matched)[-1]
+    height, width = pair.left_image.shape[:2]
+    depths = [depth_in_reference(pair.intrinsics.K, pair.R1, other.intrinsics.K, other.R1, points, (width, height))
+              for _, other, points in matched]
+    baselines = [other.baseline for _, other, _ in matched]
+    used = [views[j].name for j, _, _ in matched]
+    depth, count = fuse_depths(depths, baselines)
+    with np.errstate(all="ignore"):
+        disparity = np.where(np.isfinite(depth) & (depth > 0),
+                             disparity_from_depth(depth, pair.intrinsics.fx, pair.baseline), np.nan)
+    notes = [f"reference view {views[ref_index].name}: depth fused from its pairs with {', '.join(used)} "
+             f"(baselines {', '.join(f'{b:.3g}' for b in baselines)} m; a pixel kept where "
+             f"{min(MIN_AGREEING, len(depths))} agree within {100 * TOLERANCE:g} %: "
+             f"{100 * float(np.isfinite(disparity).mean()):.1f} % of pixels); reference pair "
+             f"{views[ref_index].name}-{views[widest].name}, baseline {pair.baseline:.4g} m"]
+    return pair, disparity.astype(np.float32), count, notes
 
 
 def _clean_cloud(points: np.ndarray, colors: np.ndarray, voxel_fraction: float = 0.002):

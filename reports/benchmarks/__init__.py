@@ -20,4 +20,5 @@ TOPICS: dict[str, str] = {
     "pds": "pds",
     "uncertainty": "uncertainty",
     "placement": "placement",
+    "multiview": "multiview",
 }
