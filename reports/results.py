@@ -1,6 +1,17 @@
 """The results.json format that `touchability run` writes for each dataset, and its checker.
 
-```
+The format is `FORMAT` below (its fields, units, frames and what null means); `validate` holds a file to it.
+What the reports stage of the flow (images -> reconstruction -> segmentation -> measurement -> TIndex ->
+reports) writes for each dataset; see docs/notes/end-to-end.md.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+SCHEMA = "touchability.results/1"
+
+FORMAT = """```
 {"schema": "touchability.results/1",
  "dataset": NAME, "arm_reach_m": R | null,
  "scored": bool, "reason": null | "why nothing was scored (no [arm] section...)",
@@ -45,16 +56,8 @@ frame of datasets/README.md. `size_cm2` is the size the fuzzy system was given (
 most touchable; touchable means tindex > settings.threshold (the paper's rule, on the point estimate; p_touchable
 says how solid that is). A value that could not be measured is null.
 No timestamps: the same inputs and settings give a byte-identical file (run times go to timings.json).
-
-What the reports stage of the flow (images -> reconstruction -> segmentation -> measurement -> TIndex ->
-reports) writes for each dataset; see docs/notes/end-to-end.md.
 """
-from __future__ import annotations
-
-import math
-from collections.abc import Mapping
-
-SCHEMA = "touchability.results/1"
+"""results.json, field by field (the docs of the format; `validate` checks it)."""
 
 TARGET_FIELDS: tuple[str, ...] = (
     "id", "pixel", "centroid_arm_m", "distance_cm", "orientation_deg", "size_cm2", "size_five_point_cm2",

@@ -221,20 +221,17 @@ def segment_rocks(
     min_measured_fraction : float
         A region with a smaller share of measured (not filled) disparities is an occlusion fill, not a rock.
     ledge_drop_m, max_ledge_fraction : float
-        A region more than `max_ledge_fraction` of whose measured surroundings (a 3 px ring) lie over
-        `ledge_drop_m` below the ground is the edge of a drop (a tray's rim, a ledge), not a rock on the ground.
+        A region with over this share of its measured 7 px ring this far below the ground is a ledge, not a rock.
     grow_px : int
         How far (px, 4-neighbour steps) a core may grow into its base.
     ignore_outside_right : bool
         Ignore pixels whose match lies outside the right image; False for an exact disparity.
-    refine_with_image : bool
-        Snap each mask to the image's colour edges (GrabCut).
-    split_at_notches : bool
-        Cut a mask in two where its outline pinches between two convex parts (a rock leaning on another).
-    main_cluster_only : bool
-        A rock's points are its mask's largest 3-D DBSCAN cluster; False: all its points.
-    look_outside_right_view : bool
-        Look for rocks only the left camera sees, by colour (`left_only.py`); only with `ignore_outside_right`.
+    refine_with_image, split_at_notches : bool
+        Snap each mask to the image's colour edges (GrabCut); cut a mask in two where its outline pinches between
+        two convex parts (a rock leaning on another).
+    main_cluster_only, look_outside_right_view : bool
+        A rock's points are its mask's largest 3-D DBSCAN cluster (False: all); look for rocks only the left camera
+        sees, by colour (`left_only.py`; only with `ignore_outside_right`).
     seed : int
         Seeds the ground's sample and RANSAC, and the left-only colour models.
 
