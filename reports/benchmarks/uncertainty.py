@@ -12,7 +12,8 @@ as reports/benchmarks/rocks.py renders its held-out scenes) is what `run` (the b
   height; TIndex against the TIndex the fuzzy system gives on the true inputs) and its median width, over the matched
   rocks in reach (true distance <= reach) that are not cut (seen by both cameras, inside the image);
 - the Brier score of p_touchable against the true-input decision (true TIndex > 80), beside the 0/1 decision's.
-Targets (issue 22): every coverage in 85..95 %, Brier(p_touchable) < Brier(0/1). The time the step adds to a
+Targets (issue 22): every coverage in 85..95 %, Brier(p_touchable) < Brier(0/1). The same figures also on 20
+scenes of the randomized world's checking half (`world_check`: another generator). The time the step adds to a
 run is in the end_to_end bench (stage "uncertainty" of timings.json).
 """
 from __future__ import annotations
@@ -208,6 +209,26 @@ def calibrate(rows_scenes, n: int = 1000) -> dict:
             "calibration_curve_tuning": calibration_curve(np.concatenate(errors), np.concatenate(sigmas))}
 
 
+WORLD_SEEDS = tuple(range(1, 40, 2))
+"""Checking-half seeds of the randomized world (reports/benchmarks/rocks_world.py: odd seeds), another generator."""
+
+
+def world_check(system) -> dict:
+    """Coverage and Brier, as `run` reads them, on WORLD_SEEDS' scenes of the randomized world (rendered into the
+    rocks_world cache if missing): scenes from another generator, which calibrated nothing."""
+    from datasets import load
+    from reports.benchmarks.rocks_world import cached_scenes
+
+    _, folders, _ = cached_scenes(WORLD_SEEDS)
+    rows = evaluated(rock_rows(collect([load(folders[s]) for s in WORLD_SEEDS])))
+    checked = [r for r in rows if in_reach(r)]
+    figures = {q: coverage(checked, q) for q in QUANTITIES}
+    figures["tindex"] = tindex_check(checked, system)
+    figures["tindex_all_matched"] = tindex_check(rows, system)
+    return {"seeds": [WORLD_SEEDS[0], WORLD_SEEDS[-1]], "rocks_matched": len(rows), "rocks_checked": len(checked),
+            "intervals": figures}
+
+
 def run() -> dict:
     """The checking half's figures (module docstring)."""
     from fuzzy import TouchabilitySystem
@@ -227,8 +248,10 @@ def run() -> dict:
     met = {f"coverage_{q}": figures[q]["coverage"] is not None and 0.85 <= figures[q]["coverage"] <= 0.95
            for q in (*QUANTITIES, "tindex")}
     met["brier_below_0_1"] = figures["tindex"]["brier_p_touchable"] < figures["tindex"]["brier_0_1_decision"]
+    world = world_check(system)
     return {"tuning": {"shipped": "datasets/rendered stereo scenes", "held_out_seeds": list(TUNING_SEEDS)},
             "checking_seeds": list(CHECKING_SEEDS), "rocks_matched": len(rows), "rocks_checked": len(checked),
+            "world": world,
             "calibration_curve": {"half_normal": {str(k): v for k, v in HALF_NORMAL_QUANTILES.items()},
                                   "checking": {str(k): v for k, v in calibration_curve(np.concatenate(errors),
                                                                                        sigmas).items()},
