@@ -17,7 +17,8 @@ class RenderWorld:
     sun 15-70 deg high, sensor noise, vignetting, some JPEG, and in some scenes a rover wheel, the arm, a deck
     edge, a raised tray on a lower floor, far terrain and sky. Folder world-SEED (4 digits) per seed: dataset.toml
     (with [arm] ground_z_m), left/right.png or .jpg, truth.json (per rock also family, burial_fraction,
-    right_visible_fraction), labels.png, disparity_true.pfm. The same seed gives the same files.
+    right_visible_fraction), labels.png, disparity_true.pfm, and self_mask.png where the rover's hardware is
+    in view ([camera] self_mask). The same seed gives the same files.
     """
 
     out: Annotated[Path, tyro.conf.arg(aliases=["-o"])]
