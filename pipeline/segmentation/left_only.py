@@ -147,7 +147,7 @@ def find_left_only_rocks(rec, ground, rock_masks: list[np.ndarray], heights: np.
                          low_threshold_m: float = 0.004, min_pixels: int = 40, min_size_m: float = 0.05,
                          max_range_m: float | None = None, min_separation: float = 0.95,
                          min_log_ratio: float = 1.0, max_samples: int = 2000, seed: int = 0,
-                         notes: list[str] | None = None) -> list[LeftOnlyRock]:
+                         notes: list[str] | None = None, hardware: np.ndarray | None = None) -> list[LeftOnlyRock]:
     """Find the rocks in the band the right camera does not see, by colour (the steps: module docstring).
 
     Parameters
@@ -177,6 +177,8 @@ def find_left_only_rocks(rec, ground, rock_masks: list[np.ndarray], heights: np.
         Seeds the sampling and OpenCV's RNG (EM starts from k-means), so results repeat.
     notes : list of str, optional
         Appended to: the gate's refusal with its figures, or how many rocks were found.
+    hardware : (H, W) bool, optional
+        The rover's own hardware, never searched (`pixels.hardware_pixels`); None: read from `rec`'s dataset.
 
     Returns
     -------
@@ -190,7 +192,7 @@ def find_left_only_rocks(rec, ground, rock_masks: list[np.ndarray], heights: np.
     if rec.disparity is None or rec.right is None or not rock_masks:
         return []
     band = stereo_band(rec.disparity)
-    hardware = hardware_pixels(rec)
+    hardware = hardware_pixels(rec) if hardware is None else hardware
     if hardware is not None:
         band &= ~hardware
     if not band.any():

@@ -83,14 +83,14 @@ MAX_RANGE_X_REACH = 2.0
 """`segment_rocks`' default range limit, in arm reaches: rocks farther than this are not looked for."""
 
 
-def _measurable_pixels(rec: Reconstruction, points: np.ndarray, ignore_outside_right: bool):
+def _measurable_pixels(rec: Reconstruction, points: np.ndarray, ignore_outside_right: bool,
+                       hardware: np.ndarray | None):
     """(depth, valid, unseen), each (H, W): the left camera's depth; the pixels with a finite point in front of
-    the camera, less the unseen ones and the rover's own hardware (`hardware_pixels`); and `unseen`, the pixels
-    whose match would lie outside the right image (the band the right camera does not see; none unless
-    `ignore_outside_right`)."""
+    the camera, less the unseen ones and the rover's own `hardware` ((H, W) bool or None: `hardware_pixels`);
+    and `unseen`, the pixels whose match would lie outside the right image (the band the right camera does not
+    see; none unless `ignore_outside_right`)."""
     depth = rec.points_camera[..., 2].astype(np.float64)
     valid = np.isfinite(points).all(axis=2) & (depth > 0)
-    hardware = hardware_pixels(rec)
     if hardware is not None:
         valid &= ~hardware
     unseen = np.zeros(valid.shape, dtype=bool)
@@ -115,7 +115,7 @@ def remeasure_rocks(rec: Reconstruction, segmentation: Segmentation, *, ignore_o
         points_all = rec.points_arm().astype(np.float64)
     else:
         points_all = rec.points_camera.astype(np.float64)
-    depth, valid, _ = _measurable_pixels(rec, points_all, ignore_outside_right)
+    depth, valid, _ = _measurable_pixels(rec, points_all, ignore_outside_right, hardware_pixels(rec))
     heights = None if segmentation.heights is None else segmentation.heights.copy()
     rocks = []
     for rock in segmentation.rocks:
@@ -251,10 +251,10 @@ def segment_rocks(
         points = rec.points_arm().astype(np.float64)
         up = np.array([0.0, 0.0, 1.0])
     h, w = points.shape[:2]
-    depth, valid, unseen = _measurable_pixels(rec, points, ignore_outside_right)
+    hardware = hardware_pixels(rec)  # decoded once: the pixels, the cut flags and the left-only search use it
+    depth, valid, unseen = _measurable_pixels(rec, points, ignore_outside_right, hardware)
     if unseen.any():
         notes.append(f"{int(unseen.sum())} pixels whose match would lie outside the right image ignored")
-    hardware = hardware_pixels(rec)
     if hardware is not None and hardware.any():
         notes.append(f"{int(hardware.sum())} pixels of the rover's own hardware ([camera] self_mask) ignored")
     if rec.baseline_m and rec.intrinsics.fx > 0:
@@ -469,6 +469,7 @@ def segment_rocks(
     if look_outside_right_view and ignore_outside_right:
         left_only = find_left_only_rocks(rec, ground, [r.mask for r in rocks], heights, camera_frame=camera_frame,
                                          low_threshold_m=low_threshold_m, min_pixels=min_pixels,
-                                         min_size_m=min_size_m, max_range_m=max_range_m, seed=seed, notes=notes)
+                                         min_size_m=min_size_m, max_range_m=max_range_m, seed=seed, notes=notes,
+                                         hardware=hardware)
     return Segmentation(ground=ground, rocks=rocks, notes=notes, frame="camera" if camera_frame else "arm",
                         heights=heights.astype(np.float32), left_only=left_only)
