@@ -80,16 +80,34 @@ def test_draws_are_seeded_and_the_intervals_hold_the_point_estimate():
 
 
 def test_wider_model_gives_wider_intervals():
-    narrow = rock_draws(_inputs(), rock_rng("s", 1), model=UncertaintyModel(size_log_sd=0.05))
-    wide = rock_draws(_inputs(), rock_rng("s", 1), model=UncertaintyModel(size_log_sd=0.3))
+    narrow = rock_draws(_inputs(), rock_rng("s", 1), model=UncertaintyModel(size_log_sd=4.0))
+    wide = rock_draws(_inputs(), rock_rng("s", 1), model=UncertaintyModel(size_log_sd=24.0))
     assert np.ptp(interval(wide.size_cloud_cm2)) > 2 * np.ptp(interval(narrow.size_cloud_cm2))
+
+
+def test_residuals_scale_with_the_rigs_resolution():
+    """The residuals are in the rig's own units: a coarser depth resolution (sigma_z) widens the centroid's
+    interval, and a rock covering fewer pixels gets a wider relative size interval."""
+    from dataclasses import replace
+
+    fine = replace(_inputs(), depth_cm=100.0)          # sigma_z = 100 cm x 0.4 px / 120 px = 0.33 cm
+    coarse = replace(fine, sigma_px=1.2)                # 1.0 cm
+    assert coarse.sigma_z_cm() == pytest.approx(3 * fine.sigma_z_cm())
+    width = lambda inputs: np.ptp(interval(rock_draws(inputs, rock_rng("s", 1)).distance_cm))
+    assert width(coarse) > 2 * width(fine)
+    assert replace(fine, depth_cm=float("nan")).sigma_z_cm() == pytest.approx(fine.pixel_cm)   # depth unknown
+    model = UncertaintyModel(rock_disparity_factor=0.0, boundary_px=0.0)   # the size residual alone
+    relative = lambda inputs: np.ptp(np.log(interval(rock_draws(inputs, rock_rng("s", 1), model=model).size_cloud_cm2)))
+    far = replace(fine, pixel_cm=4 * fine.pixel_cm)     # the same rock in 16 x fewer pixels
+    assert far.footprint_px() == pytest.approx(fine.footprint_px() / 16)
+    assert relative(far) == pytest.approx(4 * relative(fine), rel=1e-6)
 
 
 def test_tindex_draws_give_probabilities_and_a_beyond_reach_rock_is_not_a_hard_zero():
     from fuzzy import TouchabilitySystem
 
     system = TouchabilitySystem.default()
-    model = UncertaintyModel(distance_cm=3.0)
+    model = UncertaintyModel(along_sigma_z=30.0)
     rocks = [rock_draws(_inputs(1.2, 2.0), rock_rng("s", 1), model=model),
              rock_draws(_inputs(2.31, 5.0), rock_rng("s", 2), model=model)]   # 1 cm beyond a 230 cm reach
     t = tindex_draws(system, np.stack([r.size_cloud_cm2 for r in rocks]), np.stack([r.distance_cm for r in rocks]),

@@ -13,12 +13,16 @@ What one draw moves (all Gaussian, all from one seeded generator per rock):
    delta_d): the centroid moves along its ray from the left camera, the point-cloud size by s^2;
 2. the mask boundary by b ~ N(0, boundary_px) px on every side: length and width each grow by 2 b pixels' footprint;
 3. what the two above do not cover (the hidden side's completion, the segmentation, the ground model):
-   residuals fitted on the tuning scenes: the size by a factor exp(N(0, size_log_sd)), the centroid by
-   N(0, distance_cm) along the line from the shoulder and N(0, lateral_cm) across it (horizontal), which moves
-   the orientation by about lateral / distance.
-The height scales with the depth and has its own residual factor exp(N(0, height_log_sd)), drawn last.
+   residuals fitted on the tuning scenes, each in the unit of what limits it, so that they carry over to
+   another rig (docs/notes/uncertainty.md): the size by a factor exp(N(0, size_log_sd / sqrt(F))), F the
+   footprint in pixels (length x width / pixel_cm^2: a boundary error of a few pixels is a share of the
+   footprint that falls as 1 / sqrt(F)); the centroid by N(0, along_sigma_z * sigma_z) along the left camera's
+   horizontal ray and N(0, across_sigma_z * sigma_z) across it, sigma_z = depth x sigma / disparity the rock's
+   depth resolution (cm; one pixel's footprint where the depth is unknown).
+The height scales with the depth and has its own residual N(0, height_sigma_z * sigma_z) cm, drawn last.
 The five-point size has its own: each of its five matches' disparity by N(0, its pixel's sigma_d), its four
-extreme pixels by N(0, boundary_px) along their axis, and its own residual factor exp(N(0, five_point_log_sd)).
+extreme pixels by N(0, boundary_px) along their axis, and its own residual factor
+exp(N(0, five_point_log_sd / sqrt(F))).
 Every constant's provenance is in `UncertaintyModel`; N draws cost microseconds per rock (no re-sizing).
 """
 from __future__ import annotations
@@ -43,11 +47,16 @@ class UncertaintyModel:
 
     rock_disparity_factor: float = 0.344
     boundary_px: float = 1.0
-    size_log_sd: float = 0.075
-    five_point_log_sd: float = 0.17
-    distance_cm: float = 0.4
-    lateral_cm: float = 0.2
-    height_log_sd: float = 0.02
+    size_log_sd: float = 8.6
+    """sd of log size for a footprint of one pixel (it is divided by the root of the footprint in pixels)."""
+    five_point_log_sd: float = 14.0
+    """The same for the five-point size."""
+    along_sigma_z: float = 3.05
+    """Centroid residual along the camera's horizontal ray, in units of the rock's depth resolution sigma_z."""
+    across_sigma_z: float = 1.05
+    """Across that ray (horizontal), in units of sigma_z."""
+    height_sigma_z: float = 0.9
+    """Height residual (cm), in units of sigma_z."""
 
 
 @dataclass
@@ -89,6 +98,18 @@ class RockInputs:
     five_sigma_px: np.ndarray | None = None
     five_points_px: np.ndarray | None = None
     five_camera: tuple | None = None
+    depth_cm: float = float("nan")
+    """The rock's median depth in the left camera's frame (cm; NaN: unknown)."""
+
+    def sigma_z_cm(self) -> float:
+        """The rock's depth resolution, depth x sigma_px / disparity_px (cm); one pixel's footprint where the
+        depth or the disparity is unknown."""
+        value = self.depth_cm * self.sigma_px / self.disparity_px
+        return float(value) if np.isfinite(value) and value > 0 else float(self.pixel_cm)
+
+    def footprint_px(self) -> float:
+        """length x width in pixels of the rock's footprint at its depth (at least 1)."""
+        return max(self.length_cm * self.width_cm / max(self.pixel_cm, 1e-9) ** 2, 1.0)
 
 
 def rock_inputs(target, rec, sigma: np.ndarray) -> RockInputs:
@@ -102,6 +123,7 @@ def rock_inputs(target, rec, sigma: np.ndarray) -> RockInputs:
         disparity_px=float(np.median(d[finite])) + rec.doffs if finite.any() else float("nan"),
         sigma_px=float(np.median(s_pix[finite])) if finite.any() else 1.0,
         pixel_cm=100.0 * float(np.nanmedian(z)) / rec.intrinsics.fx if np.isfinite(z).any() else 0.0,
+        depth_cm=100.0 * float(np.nanmedian(z)) if np.isfinite(z).any() else float("nan"),
         length_cm=float(target.length_cm), width_cm=float(target.width_cm), height_cm=float(target.height_cm),
         centroid_arm_m=np.asarray(target.centroid_arm_m, dtype=np.float64),
         camera_arm_m=np.asarray(rec.T_arm_from_camera, dtype=np.float64)[:3, 3])
@@ -125,19 +147,22 @@ def rock_draws(inputs: RockInputs, rng: np.random.Generator, n: int = DRAWS,
     d_rock = inputs.disparity_px
     scale = d_rock / np.maximum(d_rock + delta, 1e-3) if np.isfinite(d_rock) else np.ones(n)
     boundary = rng.standard_normal(n) * model.boundary_px * inputs.pixel_cm
+    relative = 1.0 / np.sqrt(inputs.footprint_px())
     size = (np.maximum(inputs.length_cm + 2 * boundary, 0.0) * np.maximum(inputs.width_cm + 2 * boundary, 0.0)
-            * scale**2 * np.exp(rng.standard_normal(n) * model.size_log_sd))
+            * scale**2 * np.exp(rng.standard_normal(n) * model.size_log_sd * relative))
     centroid, camera = inputs.centroid_arm_m, inputs.camera_arm_m
     points = camera + scale[:, None] * (centroid - camera)   # along the ray from the left camera
-    radial = centroid / max(np.linalg.norm(centroid), 1e-9)
-    across = np.array([centroid[1], -centroid[0], 0.0]) / max(np.hypot(centroid[0], centroid[1]), 1e-9)
-    points = points + np.outer(rng.standard_normal(n) * model.distance_cm / 100.0, radial) \
-        + np.outer(rng.standard_normal(n) * model.lateral_cm / 100.0, across)
+    ray = np.array([centroid[0] - camera[0], centroid[1] - camera[1], 0.0])
+    ray /= max(np.linalg.norm(ray), 1e-9)
+    across = np.array([ray[1], -ray[0], 0.0])
+    sigma_z_m = inputs.sigma_z_cm() / 100.0
+    points = points + np.outer(rng.standard_normal(n) * model.along_sigma_z * sigma_z_m, ray) \
+        + np.outer(rng.standard_normal(n) * model.across_sigma_z * sigma_z_m, across)
     distance = 100.0 * np.linalg.norm(points, axis=1)
     orientation = np.degrees(np.arctan2(points[:, 0], points[:, 1]))
     five = _five_point_draws(inputs, rng, n, model) if inputs.five_disparities is not None else None
     # drawn last, so that adding it left every earlier draw (and the constants fitted on them) as it was
-    height = inputs.height_cm * scale * np.exp(rng.standard_normal(n) * model.height_log_sd)
+    height = inputs.height_cm * scale + rng.standard_normal(n) * model.height_sigma_z * inputs.sigma_z_cm()
     return RockDraws(size_cloud_cm2=size, size_five_point_cm2=five, distance_cm=distance, orientation_deg=orientation,
                      height_cm=height)
 
@@ -154,7 +179,7 @@ def _five_point_draws(inputs: RockInputs, rng: np.random.Generator, n: int, mode
     xyz = np.stack([(uv[..., 0] - cx) * z / fx, (uv[..., 1] - cy) * z / fy, z], axis=-1)
     length = 100 * np.linalg.norm(xyz[:, 3] - xyz[:, 2], axis=1)
     width = 100 * np.linalg.norm(xyz[:, 0] - xyz[:, 1], axis=1)
-    return length * width * np.exp(rng.standard_normal(n) * model.five_point_log_sd)
+    return length * width * np.exp(rng.standard_normal(n) * model.five_point_log_sd / np.sqrt(inputs.footprint_px()))
 
 
 def tindex_draws(system, sizes: np.ndarray, distances: np.ndarray, orientations: np.ndarray, svs: np.ndarray,

@@ -192,12 +192,12 @@ def calibrate(rows_scenes, n: int = 1000) -> dict:
     z = [abs(r["rock_disparity_error_px"]) / r["inputs"].sigma_px for r in rows
          if np.isfinite(r["rock_disparity_error_px"])]
     model = UncertaintyModel(rock_disparity_factor=round(float(np.percentile(z, 68.27)), 3), size_log_sd=0.0,
-                             five_point_log_sd=0.0, distance_cm=0.0, lateral_cm=0.0, height_log_sd=0.0)
-    grids = {"size_log_sd": ("size_cloud", np.arange(0, 0.8, 0.005)),
-             "five_point_log_sd": ("size_five_point", np.arange(0, 1.5, 0.01)),
-             "distance_cm": ("distance", np.arange(0, 15, 0.1)),
-             "lateral_cm": ("orientation", np.arange(0, 10, 0.05)),
-             "height_log_sd": ("height", np.arange(0, 1.0, 0.005))}
+                             five_point_log_sd=0.0, along_sigma_z=0.0, across_sigma_z=0.0, height_sigma_z=0.0)
+    grids = {"size_log_sd": ("size_cloud", np.arange(0, 40, 0.1)),     # per pixel of footprint (/ sqrt(px))
+             "five_point_log_sd": ("size_five_point", np.arange(0, 80, 0.2)),
+             "along_sigma_z": ("distance", np.arange(0, 30, 0.05)),   # in units of the rock's sigma_z
+             "across_sigma_z": ("orientation", np.arange(0, 30, 0.05)),
+             "height_sigma_z": ("height", np.arange(0, 30, 0.02))}
     for field, (quantity, grid) in grids.items():
         for value in grid:
             trial = dataclasses.replace(model, **{field: round(float(value), 3)})
