@@ -148,7 +148,7 @@ def _run_loaded(dataset, out_dir: Path, settings: dict, stage: "_Stages") -> dic
 
     rules = settings.get("rules")
     add_uncertainty(results, dataset, reconstruction, targets, settings,
-                    scoring_system(rules, rules_record(rules)["sha256"] if rules else None))
+                    scoring_system(rules, rules_record(rules)["sha256"] if rules else None), segmentation)
     validate(results)
     stage("write")
     write_outputs(out_dir, results, reconstruction, segmentation, targets, stage, rules=settings.get("rules"))

@@ -26,12 +26,15 @@ def _pair(values, digits: int = 3) -> list | None:
     return None if low is None or high is None else [low, high]
 
 
-def add_uncertainty(results: dict, dataset, reconstruction, targets, settings: dict, system) -> None:
+def add_uncertainty(results: dict, dataset, reconstruction, targets, settings: dict, system,
+                    segmentation=None) -> None:
     """Add UNCERTAINTY_FIELDS to every target record of `results` (the dict of `reports.run.build_results`).
 
     dataset: its datasets.Dataset (name seeds the draws; [arm] reach); reconstruction: the scene's
     Reconstruction; targets: the measured Targets (matched to the records by id); settings: run's (threshold,
-    rules); system: the TouchabilitySystem that scored (`reports.run.scoring_system`).
+    rules); system: the TouchabilitySystem that scored (`reports.run.scoring_system`); segmentation: the scene's
+    Segmentation, whose heights give each rock's local ground residual (None: the height residual scales with
+    the depth resolution instead).
     Intervals are [low, high], the 5 % and 95 % quantiles of the draws (cm^2, cm, degrees, %)."""
     from pipeline.measurement.uncertainty import (decision_summary, interval, rock_draws, rock_inputs,
                                                   rock_rng, tindex_draws)
@@ -42,8 +45,13 @@ def add_uncertainty(results: dict, dataset, reconstruction, targets, settings: d
         return
     by_id = {str(t.id): t for t in targets}
     sigma = disparity_sigma(reconstruction.left, reconstruction.disparity, reconstruction.measured)
-    draws = [rock_draws(rock_inputs(by_id[str(r["id"])], reconstruction, sigma), rock_rng(dataset.name, r["id"]))
-             for r in records]
+    heights = occupied = None
+    if segmentation is not None and segmentation.heights is not None:
+        heights, occupied = segmentation.heights, np.zeros(segmentation.heights.shape, dtype=bool)
+        for rock in segmentation.rocks:
+            occupied |= rock.mask
+    draws = [rock_draws(rock_inputs(by_id[str(r["id"])], reconstruction, sigma, heights, occupied),
+                        rock_rng(dataset.name, r["id"])) for r in records]
     sizes = np.stack([d.size_five_point_cm2 if r["size_method"] == "five-point" and d.size_five_point_cm2 is not None
                       else d.size_cloud_cm2 for r, d in zip(records, draws)])
     distances = np.stack([d.distance_cm for d in draws])

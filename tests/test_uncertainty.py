@@ -103,6 +103,28 @@ def test_residuals_scale_with_the_rigs_resolution():
     assert relative(far) == pytest.approx(4 * relative(fine), rel=1e-6)
 
 
+def test_ground_spread_is_the_ground_models_residual_around_the_rock_and_widens_the_height():
+    from dataclasses import replace
+
+    from pipeline.measurement.uncertainty import ground_spread_cm
+
+    rng = np.random.default_rng(0)
+    heights = (rng.standard_normal((120, 160)) * 0.005).astype(np.float32)   # ground 5 mm off the model (sd)
+    mask = np.zeros((120, 160), dtype=bool)
+    mask[50:70, 60:90] = True
+    heights[mask] = 0.08                                                     # the rock itself: 8 cm
+    other = np.zeros_like(mask)
+    other[50:70, 92:110] = True                                              # a neighbour in the ring
+    heights[other] = 0.30
+    occupied = mask | other
+    assert ground_spread_cm(mask, heights, occupied) == pytest.approx(0.5, rel=0.1)
+    assert ground_spread_cm(mask, heights, mask) > 1.1 * ground_spread_cm(mask, heights, occupied)   # counted as ground
+    assert math.isnan(ground_spread_cm(mask, np.full_like(heights, np.nan), occupied))
+    width = lambda g: np.ptp(interval(rock_draws(replace(_inputs(), height_cm=8.0, ground_cm=g),
+                                                 rock_rng("s", 1)).height_cm))
+    assert width(1.0) > 3 * width(0.2)
+
+
 def test_tindex_draws_give_probabilities_and_a_beyond_reach_rock_is_not_a_hard_zero():
     from fuzzy import TouchabilitySystem
 

@@ -19,7 +19,9 @@ What one draw moves (all Gaussian, all from one seeded generator per rock):
    footprint that falls as 1 / sqrt(F)); the centroid by N(0, along_sigma_z * sigma_z) along the left camera's
    horizontal ray and N(0, across_sigma_z * sigma_z) across it, sigma_z = depth x sigma / disparity the rock's
    depth resolution (cm; one pixel's footprint where the depth is unknown).
-The height scales with the depth and has its own residual N(0, height_sigma_z * sigma_z) cm, drawn last.
+The height scales with the depth and has its own residual N(0, height_ground * g) cm, drawn last: g the ground
+model's residual at the rock (`ground_spread_cm`: the robust spread of the heights in a ring around the mask;
+sigma_z where there is no ring).
 The five-point size has its own: each of its five matches' disparity by N(0, its pixel's sigma_d), its four
 extreme pixels by N(0, boundary_px) along their axis, and its own residual factor
 exp(N(0, five_point_log_sd / sqrt(F))).
@@ -55,8 +57,8 @@ class UncertaintyModel:
     """Centroid residual along the camera's horizontal ray, in units of the rock's depth resolution sigma_z."""
     across_sigma_z: float = 1.05
     """Across that ray (horizontal), in units of sigma_z."""
-    height_sigma_z: float = 0.9
-    """Height residual (cm), in units of sigma_z."""
+    height_ground: float = 0.74
+    """Height residual (cm), in units of the local ground's spread (`RockInputs.ground_spread`)."""
 
 
 @dataclass
@@ -100,6 +102,8 @@ class RockInputs:
     five_camera: tuple | None = None
     depth_cm: float = float("nan")
     """The rock's median depth in the left camera's frame (cm; NaN: unknown)."""
+    ground_cm: float = float("nan")
+    """The ground model's residual at the rock (`ground_spread_cm`, cm; NaN: unknown)."""
 
     def sigma_z_cm(self) -> float:
         """The rock's depth resolution, depth x sigma_px / disparity_px (cm); one pixel's footprint where the
@@ -107,14 +111,43 @@ class RockInputs:
         value = self.depth_cm * self.sigma_px / self.disparity_px
         return float(value) if np.isfinite(value) and value > 0 else float(self.pixel_cm)
 
+    def ground_spread(self) -> float:
+        """ground_cm where known, else sigma_z_cm (cm): the scale of the height residual."""
+        return float(self.ground_cm) if np.isfinite(self.ground_cm) and self.ground_cm > 0 else self.sigma_z_cm()
+
     def footprint_px(self) -> float:
         """length x width in pixels of the rock's footprint at its depth (at least 1)."""
         return max(self.length_cm * self.width_cm / max(self.pixel_cm, 1e-9) ** 2, 1.0)
 
 
-def rock_inputs(target, rec, sigma: np.ndarray) -> RockInputs:
+def ground_spread_cm(mask: np.ndarray, heights: np.ndarray, occupied: np.ndarray, inner_px: int = 4,
+                     outer_px: int = 12) -> float:
+    """The ground model's residual at a rock (cm): 1.4826 x the MAD of the heights above the ground model (m,
+    the segmentation's (H, W) `heights`) in a ring inner_px..outer_px (city-block) outside the (H, W) `mask`,
+    leaving out every rock's pixels (`occupied`, (H, W) bool). NaN with fewer than 10 such pixels. Where the
+    ground model fits the ground around a rock badly, the rock's height above it is off by as much."""
+    from scipy import ndimage
+
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if not len(rows):
+        return float("nan")
+    r0, r1 = max(rows[0] - outer_px, 0), min(rows[-1] + outer_px + 1, mask.shape[0])
+    c0, c1 = max(cols[0] - outer_px, 0), min(cols[-1] + outer_px + 1, mask.shape[1])
+    window = mask[r0:r1, c0:c1]
+    ring = ndimage.binary_dilation(window, iterations=outer_px) & ~ndimage.binary_dilation(window, iterations=inner_px)
+    values = heights[r0:r1, c0:c1][ring & ~occupied[r0:r1, c0:c1]]
+    values = values[np.isfinite(values)]
+    if len(values) < 10:
+        return float("nan")
+    return float(100.0 * 1.4826 * np.median(np.abs(values - np.median(values))))
+
+
+def rock_inputs(target, rec, sigma: np.ndarray, heights: np.ndarray | None = None,
+                occupied: np.ndarray | None = None) -> RockInputs:
     """The ingredients of one Target's draws. target: a `pipeline.measurement.Target` with a finite arm-frame
-    centroid; rec: its Reconstruction (with an arm frame); sigma: (H, W) px, `disparity_sigma` of rec."""
+    centroid; rec: its Reconstruction (with an arm frame); sigma: (H, W) px, `disparity_sigma` of rec;
+    heights, occupied: the segmentation's heights map and the union of its rocks' masks, for `ground_spread_cm`
+    (None: unknown, the height residual then scales with sigma_z)."""
     d = rec.disparity[target.mask]
     s_pix = sigma[target.mask]
     finite = np.isfinite(d) & np.isfinite(s_pix)
@@ -126,7 +159,9 @@ def rock_inputs(target, rec, sigma: np.ndarray) -> RockInputs:
         depth_cm=100.0 * float(np.nanmedian(z)) if np.isfinite(z).any() else float("nan"),
         length_cm=float(target.length_cm), width_cm=float(target.width_cm), height_cm=float(target.height_cm),
         centroid_arm_m=np.asarray(target.centroid_arm_m, dtype=np.float64),
-        camera_arm_m=np.asarray(rec.T_arm_from_camera, dtype=np.float64)[:3, 3])
+        camera_arm_m=np.asarray(rec.T_arm_from_camera, dtype=np.float64)[:3, 3],
+        ground_cm=float("nan") if heights is None or occupied is None
+        else ground_spread_cm(target.mask, heights, occupied))
     five = target.five_point
     if five is not None and five.disparities is not None and np.isfinite(five.disparities[:4]).all():
         height, width = sigma.shape
@@ -162,7 +197,7 @@ def rock_draws(inputs: RockInputs, rng: np.random.Generator, n: int = DRAWS,
     orientation = np.degrees(np.arctan2(points[:, 0], points[:, 1]))
     five = _five_point_draws(inputs, rng, n, model) if inputs.five_disparities is not None else None
     # drawn last, so that adding it left every earlier draw (and the constants fitted on them) as it was
-    height = inputs.height_cm * scale + rng.standard_normal(n) * model.height_sigma_z * inputs.sigma_z_cm()
+    height = inputs.height_cm * scale + rng.standard_normal(n) * model.height_ground * inputs.ground_spread()
     return RockDraws(size_cloud_cm2=size, size_five_point_cm2=five, distance_cm=distance, orientation_deg=orientation,
                      height_cm=height)
 

@@ -61,8 +61,11 @@ def collect(datasets) -> list[dict]:
         pairs = [(targets[i], truth[label]) for i, label in sorted(matches.items()) if label in truth]
         true_d = read_pfm(dataset.disparity_true).astype(np.float32)
         true_d[~np.isfinite(true_d) | (true_d <= 0)] = np.nan
+        occupied = np.zeros(rec.disparity.shape, dtype=bool)
+        for rock in segmentation.rocks:
+            occupied |= rock.mask
         scenes.append({"name": dataset.name, "rec": rec, "pairs": pairs, "reach_cm": 100 * dataset.arm.reach_m,
-                       "true_disparity": true_d})
+                       "true_disparity": true_d, "heights": segmentation.heights, "occupied": occupied})
     return scenes
 
 
@@ -99,7 +102,7 @@ def rock_rows(scenes, table=None) -> list[dict]:
             c = np.asarray(truth.centroid_arm_m, dtype=float)
             d_error = rec.disparity[target.mask] - scene["true_disparity"][target.mask]
             rows.append({
-                "scene": scene["name"], "id": target.id, "inputs": rock_inputs(target, rec, sigma),
+                "scene": scene["name"], "id": target.id, "inputs": rock_inputs(target, rec, sigma, scene["heights"], scene["occupied"]),
                 "reach_cm": scene["reach_cm"], "sv": float(target.sv), "truth_sv": float(truth.sv),
                 "cut": bool(target.touches_border),
                 "measured": {"size_cloud": target.size_cloud_cm2, "size_five_point": target.size_five_point_cm2,
@@ -192,12 +195,12 @@ def calibrate(rows_scenes, n: int = 1000) -> dict:
     z = [abs(r["rock_disparity_error_px"]) / r["inputs"].sigma_px for r in rows
          if np.isfinite(r["rock_disparity_error_px"])]
     model = UncertaintyModel(rock_disparity_factor=round(float(np.percentile(z, 68.27)), 3), size_log_sd=0.0,
-                             five_point_log_sd=0.0, along_sigma_z=0.0, across_sigma_z=0.0, height_sigma_z=0.0)
+                             five_point_log_sd=0.0, along_sigma_z=0.0, across_sigma_z=0.0, height_ground=0.0)
     grids = {"size_log_sd": ("size_cloud", np.arange(0, 40, 0.1)),     # per pixel of footprint (/ sqrt(px))
              "five_point_log_sd": ("size_five_point", np.arange(0, 80, 0.2)),
              "along_sigma_z": ("distance", np.arange(0, 30, 0.05)),   # in units of the rock's sigma_z
              "across_sigma_z": ("orientation", np.arange(0, 30, 0.05)),
-             "height_sigma_z": ("height", np.arange(0, 30, 0.02))}
+             "height_ground": ("height", np.arange(0, 30, 0.02))}     # in units of the local ground's spread
     for field, (quantity, grid) in grids.items():
         for value in grid:
             trial = dataclasses.replace(model, **{field: round(float(value), 3)})
