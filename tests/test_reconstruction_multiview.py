@@ -124,13 +124,41 @@ def test_views_that_do_not_register_are_an_error(tmp_path):
         reconstruct(ds)
 
 
+def test_height_scale_recovers_the_model_scale_from_the_cameras_height_above_level_ground():
+    """A model in its own units (metres / 20) of a level ground 1.5 m under a camera pitched 40 deg down, with
+    rocks on it: the camera's known height gives back the factor 20; a ground above the camera is refused."""
+    from pipeline.reconstruction.multiview import View, height_scale
+
+    rng = np.random.default_rng(1)
+    pitch = np.radians(40.0)
+    # camera frame (x right, y down, z forward) -> arm frame (x right, y forward, z up), camera at 1.5 m
+    R_arm_cam = np.array([[1.0, 0.0, 0.0], [0.0, -np.sin(pitch), np.cos(pitch)], [0.0, -np.cos(pitch), -np.sin(pitch)]])
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R_arm_cam, [0.0, 0.0, 1.1]          # ground_z_m = -0.4: 1.5 m below the camera
+    ground = np.c_[rng.uniform(-1.5, 1.5, 3000), rng.uniform(0.5, 4.0, 3000), np.full(3000, -0.4)]
+    rocks = np.c_[rng.uniform(-1.5, 1.5, 400), rng.uniform(0.5, 4.0, 400), rng.uniform(-0.35, -0.2, 400)]
+    arm_points = np.concatenate([ground, rocks])
+    # the model's world: the arm frame turned about z by 30 deg, shifted and shrunk 20 times
+    turn = np.array([[np.cos(0.5), -np.sin(0.5), 0.0], [np.sin(0.5), np.cos(0.5), 0.0], [0.0, 0.0, 1.0]])
+    world = (arm_points @ turn.T + [3.0, -2.0, 0.5]) / 20.0
+    centre_world = (T[:3, 3] @ turn.T + [3.0, -2.0, 0.5]) / 20.0
+    R_cam_world = R_arm_cam.T @ turn.T                        # world -> camera rotation
+    view = View("ref.png", np.zeros((2, 2, 3), np.uint8), np.eye(3), R_cam_world, -R_cam_world @ centre_world)
+    scale, band = height_scale(world, view, T, -0.4)
+    assert scale == pytest.approx(20.0, rel=1e-3)
+    assert band >= 2500                                       # the ground's points, not the rocks'
+    with pytest.raises(PipelineError, match="above the camera"):
+        height_scale(world, view, T, 1.2)
+
+
 @pytest.mark.slow
 def test_sfm_without_the_model_recovers_the_rendered_cameras(tmp_path):
     import tempfile
 
     import pycolmap
 
-    from pipeline.reconstruction.multiview import _relative_name, _views_from_reconstruction, metric_scale, structure_from_motion
+    from pipeline.reconstruction.multiview import (_relative_name, _views_from_reconstruction, height_scale,
+                                                   metric_scale, structure_from_motion)
 
     if not (RENDERED_MULTIVIEW / "dataset.toml").is_file():
         pytest.skip("datasets/rendered/rover-multiview is absent: run `make datasets`")
@@ -140,6 +168,7 @@ def test_sfm_without_the_model_recovers_the_rendered_cameras(tmp_path):
         model = structure_from_motion(Path(ds.images[0]).parent, sorted(Path(n).name for n in images), ds,
                                       Path(workdir), lambda message: None)
         found = _views_from_reconstruction(model, images, ds)
+        sparse = np.array([point.xyz for point in model.points3D.values()])
     truth = {view.name: view.centre for view in
              _views_from_reconstruction(pycolmap.Reconstruction(str(ds.model)), images, ds)}
     assert len(found) == len(truth)
@@ -153,6 +182,11 @@ def test_sfm_without_the_model_recovers_the_rendered_cameras(tmp_path):
     scale = metric_scale(found, _relative_name(ds.reference_image, ds.root),
                          _relative_name(ds.baseline_image, ds.root), ds.baseline_m)
     assert scale == pytest.approx(s, rel=0.01)
+    # so does the reference camera's height above the ground (its world z is 0: the arm frame's -0.8 m),
+    # within the rendered ground's own tilt and undulation (-1.0 % measured)
+    reference = next(view for view in found if view.name == _relative_name(ds.reference_image, ds.root))
+    by_height, _ = height_scale(sparse, reference, ds.arm.T_arm_from_camera, -0.8)
+    assert by_height == pytest.approx(s, rel=0.02)
 
 
 @pytest.mark.slow

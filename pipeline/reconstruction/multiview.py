@@ -8,7 +8,8 @@ open problems: docs/notes/multiview.md.
 - Known poses (`model = "sparse/0"`): read with pycolmap; no SfM.
 - No model: pycolmap SIFT extraction, exhaustive matching and incremental mapping on the CPU, seeded and on
   one thread (the same images give the same poses); the metric scale comes from the known distance
-  `baseline_m` between the reference and baseline images' centres.
+  `baseline_m` between the reference and baseline images' centres, else from the reference camera's height
+  above the ground (`[arm] ground_z_m`, `height_scale`), which also checks the baseline's when both are given.
 - The reference view's depth (what segmentation and measurement read): the reference view is paired with
   each of its REFERENCE_PARTNERS nearest views, each pair rectified with it as the left image and matched
   (measured pixels only), and the depths merged where they agree (fusion.py). The reference pair (the
@@ -187,6 +188,59 @@ def metric_scale(views: list[View], reference: str, baseline_image: str | None, 
     return baseline_m / distance
 
 
+def _sfm_scale(dataset: Dataset, views: list[View], sparse: np.ndarray, reference: str, baseline_name: str | None,
+               notes: list[str]) -> tuple[float, str]:
+    """The SfM model's metric scale and where it came from: the known baseline when given (checked against
+    the camera's height above the ground when [arm] gives ground_z_m: a note with the difference), else that
+    height, else 1 (the model's own units, said in a note)."""
+    arm = dataset.arm
+    by_height = None
+    if arm is not None and arm.ground_z_m is not None and arm.T_arm_from_camera is not None:
+        ref = next((view for view in views if view.name == reference), None)
+        try:
+            by_height = height_scale(sparse, ref, arm.T_arm_from_camera, arm.ground_z_m) if ref else None
+        except PipelineError as error:
+            notes.append(f"scale check skipped: {error}")
+    if baseline_name is not None and dataset.baseline_m:
+        scale = metric_scale(views, reference, baseline_name, dataset.baseline_m)
+        if by_height is not None:
+            notes.append(f"scale check: the camera's height above the ground ([arm] ground_z_m) gives "
+                         f"{by_height[0]:.4g}, {100 * (by_height[0] / scale - 1):+.2f} % from the baseline's")
+        return scale, f"the {dataset.baseline_m} m baseline {reference}-{baseline_name}"
+    if by_height is not None:
+        return by_height[0], (f"the camera's height above the ground ([arm] ground_z_m = {arm.ground_z_m} m; "
+                              f"{by_height[1]} model points in the ground's band)")
+    notes.append("no metric scale: give [camera] baseline_image and baseline_m, or [arm] ground_z_m; "
+                 "distances and sizes are in the model's own units")
+    return 1.0, "nothing (no baseline, no ground height)"
+
+
+def height_scale(points_world: np.ndarray, reference: View, T_arm_from_camera: np.ndarray, ground_z_m: float,
+                 band: float = 0.02) -> tuple[float, int]:
+    """Factor that makes the SfM model metric from the reference camera's known height above the ground.
+
+    points_world (N, 3): the model's sparse points (model units); reference: the reference view's pose in
+    the model; T_arm_from_camera: 4x4 of the reference camera in the arm frame (+z up) and ground_z_m the
+    ground's z there ([arm]), so the camera stands T[2, 3] - ground_z_m above the ground. The ground is
+    taken level in the arm frame: along the arm's up (in the model's frame: R^T of the camera's up) the
+    points below the camera form their densest band (width `band` x their median drop), whose median drop
+    is the camera's height in model units. Returns (scale, the band's points). Raises PipelineError when
+    the camera is not above the ground or fewer than 20 points lie below it."""
+    T = np.asarray(T_arm_from_camera, dtype=np.float64)
+    known = float(T[2, 3] - ground_z_m)
+    if known <= 0:
+        raise PipelineError(f"[arm] ground_z_m = {ground_z_m} puts the ground {-known:.3f} m above the camera")
+    up_world = reference.R.T @ (T[:3, :3].T @ np.array([0.0, 0.0, 1.0]))
+    drop = np.sort(-((np.asarray(points_world, dtype=np.float64) - reference.centre) @ up_world))
+    drop = drop[drop > 0]
+    if len(drop) < 20:
+        raise PipelineError(f"only {len(drop)} model points lie below the reference camera: "
+                            "the camera's height cannot give the metric scale")
+    counts = np.searchsorted(drop, drop + band * float(np.median(drop)), side="right") - np.arange(len(drop))
+    start = int(np.argmax(counts))
+    return known / float(np.median(drop[start:start + counts[start]])), int(counts[start])
+
+
 _QUARTER_TURN = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
@@ -341,11 +395,13 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
                                           Path(workdir), say)
             views = _views_from_reconstruction(model, images, dataset)
             residual = float(model.compute_mean_reprojection_error())
-        scale = metric_scale(views, reference, baseline_name, dataset.baseline_m)
+            sparse = np.array([point.xyz for point in model.points3D.values()], dtype=np.float64).reshape(-1, 3)
+        scale_notes: list[str] = []
+        scale, how = _sfm_scale(dataset, views, sparse, reference, baseline_name, scale_notes)
         views = [View(v.name, v.image, v.K, v.R, v.t * scale) for v in views]
         notes.append(f"poses from pycolmap structure from motion: {len(views)} of {len(paths)} views registered, "
-                     f"mean reprojection error {residual:.3f} px, metric scale {scale:.4g} from the "
-                     f"{dataset.baseline_m} m baseline {reference}-{baseline_name}")
+                     f"mean reprojection error {residual:.3f} px, metric scale {scale:.4g} from {how}")
+        notes += scale_notes
     if len(views) < 2:
         raise PipelineError(f"{dataset.root}: fewer than two views registered ({len(views)}); cannot reconstruct")
     by_name = {view.name: i for i, view in enumerate(views)}
