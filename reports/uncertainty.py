@@ -33,8 +33,8 @@ def add_uncertainty(results: dict, dataset, reconstruction, targets, settings: d
     dataset: its datasets.Dataset (name seeds the draws; [arm] reach); reconstruction: the scene's
     Reconstruction; targets: the measured Targets (matched to the records by id); settings: run's (threshold,
     rules); system: the TouchabilitySystem that scored (`reports.run.scoring_system`); segmentation: the scene's
-    Segmentation, whose heights give each rock's local ground residual (None: the height residual scales with
-    the depth resolution instead).
+    Segmentation, whose heights give each rock's local ground residual (None: the residuals scale with the
+    depth resolution instead).
     Intervals are [low, high], the 5 % and 95 % quantiles of the draws (cm^2, cm, degrees, %)."""
     from pipeline.measurement.uncertainty import (decision_summary, interval, rock_draws, rock_inputs,
                                                   rock_rng, tindex_draws)

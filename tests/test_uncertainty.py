@@ -87,7 +87,8 @@ def test_wider_model_gives_wider_intervals():
 
 def test_residuals_scale_with_the_rigs_resolution():
     """The residuals are in the rig's own units: a coarser depth resolution (sigma_z) widens the centroid's
-    interval, and a rock covering fewer pixels gets a wider relative size interval."""
+    interval (where the ground's spread is unknown, sigma_z stands for it), and a rock covering fewer pixels
+    gets a wider relative size interval."""
     from dataclasses import replace
 
     fine = replace(_inputs(), depth_cm=100.0)          # sigma_z = 100 cm x 0.4 px / 120 px = 0.33 cm
@@ -123,13 +124,15 @@ def test_ground_spread_is_the_ground_models_residual_around_the_rock_and_widens_
     width = lambda g: np.ptp(interval(rock_draws(replace(_inputs(), height_cm=8.0, ground_cm=g),
                                                  rock_rng("s", 1)).height_cm))
     assert width(1.0) > 3 * width(0.2)
+    spread = lambda g: np.ptp(interval(rock_draws(replace(_inputs(), ground_cm=g), rock_rng("s", 1)).distance_cm))
+    assert spread(2.0) > 2 * spread(0.2)                                     # the centroid's too
 
 
 def test_tindex_draws_give_probabilities_and_a_beyond_reach_rock_is_not_a_hard_zero():
     from fuzzy import TouchabilitySystem
 
     system = TouchabilitySystem.default()
-    model = UncertaintyModel(along_sigma_z=30.0)
+    model = UncertaintyModel(along_ground=30.0)
     rocks = [rock_draws(_inputs(1.2, 2.0), rock_rng("s", 1), model=model),
              rock_draws(_inputs(2.31, 5.0), rock_rng("s", 2), model=model)]   # 1 cm beyond a 230 cm reach
     t = tindex_draws(system, np.stack([r.size_cloud_cm2 for r in rocks]), np.stack([r.distance_cm for r in rocks]),

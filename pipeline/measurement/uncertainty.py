@@ -16,12 +16,12 @@ What one draw moves (all Gaussian, all from one seeded generator per rock):
    residuals fitted on the tuning scenes, each in the unit of what limits it, so that they carry over to
    another rig (docs/notes/uncertainty.md): the size by a factor exp(N(0, size_log_sd / sqrt(F))), F the
    footprint in pixels (length x width / pixel_cm^2: a boundary error of a few pixels is a share of the
-   footprint that falls as 1 / sqrt(F)); the centroid by N(0, along_sigma_z * sigma_z) along the left camera's
-   horizontal ray and N(0, across_sigma_z * sigma_z) across it, sigma_z = depth x sigma / disparity the rock's
-   depth resolution (cm; one pixel's footprint where the depth is unknown).
-The height scales with the depth and has its own residual N(0, height_ground * g) cm, drawn last: g the ground
-model's residual at the rock (`ground_spread_cm`: the robust spread of the heights in a ring around the mask;
-sigma_z where there is no ring).
+   footprint that falls as 1 / sqrt(F)); the centroid by N(0, along_ground * g) along the left camera's
+   horizontal ray and N(0, across_ground * g) across it, g the ground model's residual at the rock
+   (`ground_spread_cm`: the robust spread of the heights in a ring around the mask, cm; where there is no
+   ring, sigma_z = depth x sigma / disparity, the rock's depth resolution): the footprint is what stands above
+   the local ground, so it moves where that ground is poorly modelled.
+The height scales with the depth and has its own residual N(0, height_ground * g) cm, drawn last.
 The five-point size has its own: each of its five matches' disparity by N(0, its pixel's sigma_d), its four
 extreme pixels by N(0, boundary_px) along their axis, and its own residual factor
 exp(N(0, five_point_log_sd / sqrt(F))).
@@ -53,10 +53,10 @@ class UncertaintyModel:
     """sd of log size for a footprint of one pixel (it is divided by the root of the footprint in pixels)."""
     five_point_log_sd: float = 14.0
     """The same for the five-point size."""
-    along_sigma_z: float = 3.05
-    """Centroid residual along the camera's horizontal ray, in units of the rock's depth resolution sigma_z."""
-    across_sigma_z: float = 1.05
-    """Across that ray (horizontal), in units of sigma_z."""
+    along_ground: float = 2.65
+    """Centroid residual along the camera's horizontal ray, in units of the local ground's spread."""
+    across_ground: float = 1.05
+    """Across that ray (horizontal), in the same units."""
     height_ground: float = 0.74
     """Height residual (cm), in units of the local ground's spread (`RockInputs.ground_spread`)."""
 
@@ -112,7 +112,7 @@ class RockInputs:
         return float(value) if np.isfinite(value) and value > 0 else float(self.pixel_cm)
 
     def ground_spread(self) -> float:
-        """ground_cm where known, else sigma_z_cm (cm): the scale of the height residual."""
+        """ground_cm where known, else sigma_z_cm (cm): the scale of the centroid's and the height's residuals."""
         return float(self.ground_cm) if np.isfinite(self.ground_cm) and self.ground_cm > 0 else self.sigma_z_cm()
 
     def footprint_px(self) -> float:
@@ -147,7 +147,7 @@ def rock_inputs(target, rec, sigma: np.ndarray, heights: np.ndarray | None = Non
     """The ingredients of one Target's draws. target: a `pipeline.measurement.Target` with a finite arm-frame
     centroid; rec: its Reconstruction (with an arm frame); sigma: (H, W) px, `disparity_sigma` of rec;
     heights, occupied: the segmentation's heights map and the union of its rocks' masks, for `ground_spread_cm`
-    (None: unknown, the height residual then scales with sigma_z)."""
+    (None: unknown, the residuals then scale with sigma_z)."""
     d = rec.disparity[target.mask]
     s_pix = sigma[target.mask]
     finite = np.isfinite(d) & np.isfinite(s_pix)
@@ -190,9 +190,9 @@ def rock_draws(inputs: RockInputs, rng: np.random.Generator, n: int = DRAWS,
     ray = np.array([centroid[0] - camera[0], centroid[1] - camera[1], 0.0])
     ray /= max(np.linalg.norm(ray), 1e-9)
     across = np.array([ray[1], -ray[0], 0.0])
-    sigma_z_m = inputs.sigma_z_cm() / 100.0
-    points = points + np.outer(rng.standard_normal(n) * model.along_sigma_z * sigma_z_m, ray) \
-        + np.outer(rng.standard_normal(n) * model.across_sigma_z * sigma_z_m, across)
+    spread_m = inputs.ground_spread() / 100.0
+    points = points + np.outer(rng.standard_normal(n) * model.along_ground * spread_m, ray) \
+        + np.outer(rng.standard_normal(n) * model.across_ground * spread_m, across)
     distance = 100.0 * np.linalg.norm(points, axis=1)
     orientation = np.degrees(np.arctan2(points[:, 0], points[:, 1]))
     five = _five_point_draws(inputs, rng, n, model) if inputs.five_disparities is not None else None

@@ -195,11 +195,11 @@ def calibrate(rows_scenes, n: int = 1000) -> dict:
     z = [abs(r["rock_disparity_error_px"]) / r["inputs"].sigma_px for r in rows
          if np.isfinite(r["rock_disparity_error_px"])]
     model = UncertaintyModel(rock_disparity_factor=round(float(np.percentile(z, 68.27)), 3), size_log_sd=0.0,
-                             five_point_log_sd=0.0, along_sigma_z=0.0, across_sigma_z=0.0, height_ground=0.0)
+                             five_point_log_sd=0.0, along_ground=0.0, across_ground=0.0, height_ground=0.0)
     grids = {"size_log_sd": ("size_cloud", np.arange(0, 40, 0.1)),     # per pixel of footprint (/ sqrt(px))
              "five_point_log_sd": ("size_five_point", np.arange(0, 80, 0.2)),
-             "along_sigma_z": ("distance", np.arange(0, 30, 0.05)),   # in units of the rock's sigma_z
-             "across_sigma_z": ("orientation", np.arange(0, 30, 0.05)),
+             "along_ground": ("distance", np.arange(0, 30, 0.05)),    # in units of the local ground's spread
+             "across_ground": ("orientation", np.arange(0, 30, 0.05)),
              "height_ground": ("height", np.arange(0, 30, 0.02))}     # in units of the local ground's spread
     for field, (quantity, grid) in grids.items():
         for value in grid:
