@@ -36,8 +36,8 @@ def add_uncertainty(results: dict, dataset, reconstruction, targets, settings: d
     Segmentation, whose heights give each rock's local ground residual (None: the residuals scale with the
     depth resolution instead).
     Intervals are [low, high], the 5 % and 95 % quantiles of the draws (cm^2, cm, degrees, %)."""
-    from pipeline.measurement.uncertainty import (decision_summary, interval, rock_draws, rock_inputs,
-                                                  rock_rng, tindex_draws)
+    from pipeline.measurement.uncertainty import (decision_summary, ground_context, interval, rock_draws,
+                                                  rock_inputs, rock_rng, tindex_draws)
     from pipeline.reconstruction.disparity_sigma import disparity_sigma
 
     records = results.get("targets") or []
@@ -45,11 +45,7 @@ def add_uncertainty(results: dict, dataset, reconstruction, targets, settings: d
         return
     by_id = {str(t.id): t for t in targets}
     sigma = disparity_sigma(reconstruction.left, reconstruction.disparity, reconstruction.measured)
-    heights = occupied = None
-    if segmentation is not None and segmentation.heights is not None:
-        heights, occupied = segmentation.heights, np.zeros(segmentation.heights.shape, dtype=bool)
-        for rock in segmentation.rocks:
-            occupied |= rock.mask
+    heights, occupied = ground_context(segmentation)
     draws = [rock_draws(rock_inputs(by_id[str(r["id"])], reconstruction, sigma, heights, occupied),
                         rock_rng(dataset.name, r["id"])) for r in records]
     sizes = np.stack([d.size_five_point_cm2 if r["size_method"] == "five-point" and d.size_five_point_cm2 is not None

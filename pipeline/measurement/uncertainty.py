@@ -142,6 +142,17 @@ def ground_spread_cm(mask: np.ndarray, heights: np.ndarray, occupied: np.ndarray
     return float(100.0 * 1.4826 * np.median(np.abs(values - np.median(values))))
 
 
+def ground_context(segmentation) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(heights, occupied) for `rock_inputs` from a Segmentation: its (H, W) heights map (m) and the union of
+    its rocks' masks; (None, None) where it has no heights map."""
+    if segmentation is None or segmentation.heights is None:
+        return None, None
+    occupied = np.zeros(segmentation.heights.shape, dtype=bool)
+    for rock in segmentation.rocks:
+        occupied |= rock.mask
+    return segmentation.heights, occupied
+
+
 def rock_inputs(target, rec, sigma: np.ndarray, heights: np.ndarray | None = None,
                 occupied: np.ndarray | None = None) -> RockInputs:
     """The ingredients of one Target's draws. target: a `pipeline.measurement.Target` with a finite arm-frame

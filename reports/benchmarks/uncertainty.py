@@ -49,6 +49,7 @@ def collect(datasets) -> list[dict]:
     from pipeline.measurement import match_by_labels, measure_targets
     from pipeline.measurement.study import _read_labels
     from pipeline.reconstruction.reconstruct import reconstruct
+    from pipeline.measurement.uncertainty import ground_context
     from pipeline.segmentation import refine_rock_tops, segment_rocks
 
     scenes = []
@@ -61,11 +62,9 @@ def collect(datasets) -> list[dict]:
         pairs = [(targets[i], truth[label]) for i, label in sorted(matches.items()) if label in truth]
         true_d = read_pfm(dataset.disparity_true).astype(np.float32)
         true_d[~np.isfinite(true_d) | (true_d <= 0)] = np.nan
-        occupied = np.zeros(rec.disparity.shape, dtype=bool)
-        for rock in segmentation.rocks:
-            occupied |= rock.mask
+        heights, occupied = ground_context(segmentation)
         scenes.append({"name": dataset.name, "rec": rec, "pairs": pairs, "reach_cm": 100 * dataset.arm.reach_m,
-                       "true_disparity": true_d, "heights": segmentation.heights, "occupied": occupied})
+                       "true_disparity": true_d, "heights": heights, "occupied": occupied})
     return scenes
 
 
