@@ -8,9 +8,9 @@ pinhole pair, truth in the arm frame) and
   CAHVORE a linearity L and entrance-pupil terms E), and turns the right camera a little (toe-in, roll,
   pitch) so that rectification has real work to do;
 - renders each raw image again from the scene's seed (datasets.scene.build_scene, datasets.render.Renderer:
-  the same rocks, ground, textures and sun), casting every raw pixel's own ray (camera_models.unproject,
-  CAHVORE's moving entrance pupil included): no resampling; 12-bit values in 16-bit MSB words like the
-  flight products, grey (the rover's Navcams and Hazcams are single band);
+  the same rocks, ground, textures and sun), casting each raw pixel's own rays over its area
+  (camera_models.unproject, CAHVORE's moving entrance pupil included; PIXEL_SAMPLES): no resampling; 12-bit
+  values in 16-bit MSB words like the flight products, grey (the rover's Navcams and Hazcams are single band);
 - maps the truth's and the science entries' pixels into the raw left image, keeps truth.json's arm-frame
   centroids, and writes dataset.toml with [arm] T_arm_from_rover (exact).
 """
@@ -37,6 +37,10 @@ LENSES = {
 }
 RIGHT_TURN_DEG = (0.8, 0.3, 0.2)
 """The right camera's extra yaw (toe-in), roll and pitch, degrees."""
+PIXEL_SAMPLES = 2
+"""Rays per raw pixel along each axis (a grid over the pixel's area, averaged in linear light): a sensor pixel
+integrates over its area. One ray at the centre aliases the texture's finest cells, and the rectification's
+resampling then turns that aliasing into matching errors (docs/notes/stereo.md, decision 13)."""
 
 
 def _rotation(axis: np.ndarray, degrees: float) -> np.ndarray:
@@ -62,20 +66,39 @@ def _lens(cahv: CameraModel, kind: str) -> CameraModel:
 class _ModelCamera:
     """What datasets.render.Renderer needs of a camera (width, height, rays()), through a CAHV(OR(E)) model."""
 
-    def __init__(self, model: CameraModel, T_world_from_rover: np.ndarray, width: int, height: int):
+    def __init__(self, model: CameraModel, T_world_from_rover: np.ndarray, width: int, height: int,
+                 offset: tuple[float, float] = (0.0, 0.0)):
         self.model, self.T, self.width, self.height = model, T_world_from_rover, width, height
+        self.offset = offset
 
     def rays(self) -> np.ndarray:
-        """(H, W, 6) float32: each pixel's ray origin and unit direction in the scene's world frame."""
-        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+        """(H, W, 6) float32: each pixel's ray (through the pixel's centre + `offset`, px) origin and unit
+        direction in the scene's world frame."""
+        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64) + self.offset[0],
+                           np.arange(self.height, dtype=np.float64) + self.offset[1])
         origins, directions = unproject(self.model, np.stack([u.ravel(), v.ravel()], axis=1))
         R, t = self.T[:3, :3], self.T[:3, 3]
         rays = np.concatenate([origins @ R.T + t, directions @ R.T], axis=1)
         return rays.reshape(self.height, self.width, 6).astype(np.float32)
 
 
-def _raw_image(renderer, camera: _ModelCamera, rng: np.random.Generator) -> np.ndarray:
-    image, _, _ = renderer.render(camera, rng)
+def _raw_image(renderer, camera: _ModelCamera, rng: np.random.Generator, samples: int = 1) -> np.ndarray:
+    """(H, W) int16 raw product: `samples` x `samples` rays per pixel averaged in linear light (1: the centre
+    ray alone), then the renderer's own sensor noise (per RGB channel) and grey, in 12-bit steps."""
+    if samples == 1:
+        image, _, _ = renderer.render(camera, rng)
+    else:
+        sigma, renderer.noise_sigma = renderer.noise_sigma, 0.0
+        steps = (np.arange(samples) + 0.5) / samples - 0.5
+        linear = 0.0
+        for dv in steps:
+            for du in steps:
+                sub = _ModelCamera(camera.model, camera.T, camera.width, camera.height, (du, dv))
+                image, _, _ = renderer.render(sub, np.random.default_rng(0))   # sigma 0: no noise
+                linear = linear + (image / 255.0) ** 2.2
+        renderer.noise_sigma = sigma
+        image = 255.0 * (linear / samples ** 2) ** (1 / 2.2) + rng.normal(0.0, sigma, size=linear.shape)
+        image = np.clip(np.round(image), 0, 255).astype(np.uint8)
     grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.int32)
     return (grey * 16).astype(np.int16)   # 8-bit render in the products' 12-bit range
 
@@ -111,8 +134,14 @@ def _matrix(T: np.ndarray) -> str:
 
 
 def pds_pair_from_rendered(source: str | Path, out: str | Path,
-                           kind: Literal["CAHVOR", "CAHVORE"] = "CAHVOR") -> Path:
-    """Write `out`/ (dataset.toml, left.IMG, right.IMG, truth.json) from the rendered stereo scene `source`."""
+                           kind: Literal["CAHVOR", "CAHVORE"] = "CAHVOR", *, noise: bool = True,
+                           pixel_samples: int = PIXEL_SAMPLES) -> Path:
+    """Write `out`/ (dataset.toml, left.IMG, right.IMG, truth.json) from the rendered stereo scene `source`.
+
+    noise: False draws the same raw pixels without sensor noise (an experiment's control: what the noise,
+    resampled once by the rectification, does to the figures). pixel_samples: rays per pixel along each axis
+    (`PIXEL_SAMPLES`; 1: one ray at each pixel's centre, as before 2026-12-18).
+    """
     dataset = load(source)
     if dataset.kind != "stereo" or not dataset.rectified or dataset.arm is None or dataset.intrinsics is None:
         raise ValueError(f"{source}: needs a rendered rectified stereo scene with an [arm] section")
@@ -131,11 +160,13 @@ def pds_pair_from_rendered(source: str | Path, out: str | Path,
     scene = _scene_of(dataset)
     T_world_from_rover = np.linalg.inv(scene.T_arm_from_world) @ np.linalg.inv(T_rover_from_arm)
     renderer = Renderer(scene, np.random.default_rng([scene.spec.seed, 1]))   # the shipped render's textures
-    noise = np.random.default_rng([scene.spec.seed, 4])
+    if not noise:
+        renderer.noise_sigma = 0.0
+    noise_rng = np.random.default_rng([scene.spec.seed, 4])
     width, height = dataset.image_size
     for side in ("LEFT", "RIGHT"):
         camera = _ModelCamera(models[side], T_world_from_rover, width, height)
-        write_product(out / f"{side.lower()}.IMG", _raw_image(renderer, camera, noise),
+        write_product(out / f"{side.lower()}.IMG", _raw_image(renderer, camera, noise_rng, pixel_samples),
                       _label(models[side], side, f"{dataset.name}-{kind}-{side}".upper()))
 
     def to_raw(pixels: list) -> list[list[float]]:

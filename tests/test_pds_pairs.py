@@ -107,15 +107,15 @@ def test_two_frames_or_a_swapped_pair_are_refused(tmp_path):
 class _Pairs(dict):
     """kind -> rendered PDS pair of rover-stereo-a, rendered on first use (each takes a few seconds)."""
 
-    def __init__(self, out: Path):
+    def __init__(self, out: Path, pixel_samples: int | None = None):
         super().__init__()
-        self.out = out
+        self.out, self.options = out, {} if pixel_samples is None else {"pixel_samples": pixel_samples}
 
     def __missing__(self, kind: str) -> Path:
         from datasets.render_pds import pds_pair_from_rendered
 
         self[kind] = pds_pair_from_rendered(RENDERED / "rover-stereo-a", self.out / f"rover-stereo-a-{kind.lower()}",
-                                            kind)
+                                            kind, **self.options)
         return self[kind]
 
 
@@ -126,9 +126,17 @@ def rendered_pairs(tmp_path_factory):
     return _Pairs(tmp_path_factory.mktemp("pds"))
 
 
-def test_rendered_pds_pair_is_a_pds_dataset(rendered_pairs):
+@pytest.fixture(scope="module")
+def quick_pairs(tmp_path_factory):
+    """As `rendered_pairs`, one ray per raw pixel (4 x faster): for the checks of the products' form."""
+    if not (RENDERED / "rover-stereo-a" / "dataset.toml").is_file():
+        pytest.skip("datasets/rendered/rover-stereo-a is absent (make datasets)")
+    return _Pairs(tmp_path_factory.mktemp("pds-quick"), pixel_samples=1)
+
+
+def test_rendered_pds_pair_is_a_pds_dataset(quick_pairs):
     for kind in ("CAHVORE",):   # CAHVOR too in the slow end-to-end test
-        folder = rendered_pairs[kind]
+        folder = quick_pairs[kind]
         dataset = datasets.load(folder)
         assert dataset.kind == "pds" and dataset.pds.left_model.kind == kind and dataset.pds.frame == "ROVER_NAV_FRAME"
         assert not dataset.pds.arm_approximate and dataset.arm.reach_m == 2.3 and len(dataset.truth) == 10
@@ -137,9 +145,9 @@ def test_rendered_pds_pair_is_a_pds_dataset(rendered_pairs):
         assert (raw == 0).mean() < 0.02   # the lens model sees (almost) nothing the pinhole render did not
 
 
-def test_without_arm_the_mission_default_is_used_and_marked(rendered_pairs, tmp_path):
+def test_without_arm_the_mission_default_is_used_and_marked(quick_pairs, tmp_path):
     folder = tmp_path / "no-arm"
-    shutil.copytree(rendered_pairs["CAHVORE"], folder)
+    shutil.copytree(quick_pairs["CAHVORE"], folder)
     text = (folder / "dataset.toml").read_text()
     (folder / "dataset.toml").write_text(text.split("[arm]")[0])
     dataset = datasets.load(folder)
@@ -189,3 +197,55 @@ def test_the_pds_bench_pools_the_checking_rocks_and_compares_each_lens_with_the_
     assert figures["grey"]["n"] == 5 and figures["grey"]["area_error_median_pct"] == 3.0
     assert figures["cahvor"]["area_error_median_x_grey"] == 2.0 and figures["cahvor"]["area_error_p90_x_grey"] == 2.0
     assert figures["cahvore"] == {"n": 0}
+
+
+def test_the_stretch_for_matching_keeps_the_dark_tail_textured():
+    """Shadowed rock faces are the darkest few percent of a scene: the 8-bit copy the matcher sees must keep
+    their texture (the former 0.5 / 99.5 stretch set 10 % of rover-stereo-a's rock pixels to 0), one stretch for
+    both products, and a few hot pixels must not squeeze the rest of the range."""
+    from pipeline.reconstruction.reconstruct import products_to_uint8
+
+    rng = np.random.default_rng(5)
+    left, right = (rng.integers(1200, 2400, (200, 300)).astype(np.int16) for _ in range(2))
+    left[:40, :60] = rng.integers(300, 700, (40, 60))   # 2 % of the pair: a dark, textured patch
+    left[100, 100:105] = 4095                           # hot pixels
+    left8, right8 = products_to_uint8(left, right)
+    patch = left8[:40, :60]
+    assert (patch == 0).mean() < 0.05 and len(np.unique(patch)) > 40   # 0.5 / 99.5: 26 % at 0, 39 levels
+    assert len(set(left8[left == 2000]) | set(right8[right == 2000])) == 1
+    background = right8.astype(int)
+    assert background.max() - background.min() > 120   # min-max (0 / 100): 81 levels
+
+
+@pytest.mark.slow
+def test_rectified_rendered_pair_matches_the_ground_like_a_pinhole_pair(tmp_path):
+    """Raw pixels rendered over their area (render_pds.PIXEL_SAMPLES), then resampled once by the rectification:
+    the matcher's gross errors on the ground (> 0.5 px from the true disparity of the rectified cameras) stay
+    near the shipped pinhole pair's 0.31 %. One ray per raw pixel (pixel_samples=1) gives 1.9 %: the resampling
+    turned the aliased texture into false matches (docs/notes/stereo.md, decision 13). Tuning scene."""
+    from datasets.camera_models import unproject
+    from datasets.render import Renderer
+    from datasets.render_pds import R_ROVER_FROM_ARM, SHOULDER_ROVER_M, _ModelCamera, _scene_of, pds_pair_from_rendered
+    from pipeline.reconstruction import reconstruct
+
+    source = RENDERED / "rover-stereo-a"
+    if not (source / "dataset.toml").is_file():
+        pytest.skip("datasets/rendered/rover-stereo-a is absent (make datasets)")
+    dataset = datasets.load(pds_pair_from_rendered(source, tmp_path / "cahvor", "CAHVOR"))
+    rec = reconstruct(dataset)
+    height, width = rec.disparity.shape
+    rect_left, _, _ = rectified_models(dataset.pds.left_model, dataset.pds.right_model, (width, height))
+    scene = _scene_of(datasets.load(source))
+    T_rover_from_arm = np.eye(4)
+    T_rover_from_arm[:3, :3], T_rover_from_arm[:3, 3] = R_ROVER_FROM_ARM, SHOULDER_ROVER_M
+    T_world_from_rover = np.linalg.inv(scene.T_arm_from_world) @ np.linalg.inv(T_rover_from_arm)
+    renderer = Renderer(scene, np.random.default_rng(0))
+    _, hit, labels = renderer.render(_ModelCamera(rect_left, T_world_from_rover, width, height),
+                                     np.random.default_rng(0))
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    _, rays = unproject(rect_left, np.stack([u.ravel(), v.ravel()], axis=1))
+    true = rec.intrinsics.fx * rec.baseline_m / (hit * (rays @ rect_left.A).reshape(height, width))
+    error = rec.disparity - true
+    ground = rec.measured & np.isfinite(error) & (labels == 0)
+    assert ground.mean() > 0.6
+    assert np.mean(np.abs(error[ground]) > 0.5) < 0.01

@@ -132,13 +132,30 @@ def reconstruct_stereo(dataset: Dataset, say: Callable[[str], None]) -> Reconstr
     return _dense_pair(dataset, left, right, intrinsics, float(baseline), doffs, T_arm, H, approximate, notes, say)
 
 
+MATCH_STRETCH_PERCENT = (0.01, 99.99)
+"""The percentiles of a product pair's samples that its 8-bit copy for matching spans (`products_to_uint8`).
+Wide, so the dark tail keeps its texture: 0.5 / 99.5 flattened 10 % of a rendered scene's rock pixels (their
+shadowed faces) to 0 and raised the rocks' disparity errors (docs/notes/stereo.md, decision 13); 0.01 % still
+lets a few hot pixels saturate rather than squeeze the range."""
+
+
+def products_to_uint8(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """uint8 copies of two single-band products (any integer dtype, one shape) for the matcher: one common
+    linear stretch over both (`MATCH_STRETCH_PERCENT`, the products' 0 = missing left out), so that a grey
+    level means the same in both images."""
+    from datasets.pds import stretch_to_uint8
+
+    both = stretch_to_uint8(np.concatenate([left, right], axis=1), *MATCH_STRETCH_PERCENT)
+    return both[:, :left.shape[1]], both[:, left.shape[1]:]
+
+
 def reconstruct_pds(dataset: Dataset, say: Callable[[str], None]) -> Reconstruction:
     """`reconstruct` for kind "pds": the two products rectified from their camera models, then as a pair.
 
-    Both products get one common stretch to 8 bits (their 0.5 / 99.5 percentiles together), so that the
-    matcher compares like with like. The arm pose (datasets.pds_dataset) is folded through the rectification.
+    Both products get one common stretch to 8 bits (`products_to_uint8`), so that the matcher compares like
+    with like. The arm pose (datasets.pds_dataset) is folded through the rectification.
     """
-    from datasets.pds import read_product, stretch_to_uint8
+    from datasets.pds import read_product
     from pipeline.reconstruction.rectify_models import rectify_from_models
 
     if dataset.pds is None or dataset.left is None or dataset.right is None:
@@ -147,10 +164,11 @@ def reconstruct_pds(dataset: Dataset, say: Callable[[str], None]) -> Reconstruct
     raw = [read_product(path, root=dataset.root).image for path in (dataset.left, dataset.right)]
     if raw[0].ndim != 2 or raw[1].ndim != 2:
         raise PipelineError(f"{dataset.left}: only single-band products are matched")
-    both = stretch_to_uint8(np.concatenate(raw, axis=1))
-    width = raw[0].shape[1]
+    if raw[0].shape != raw[1].shape:
+        raise PipelineError(f"{dataset.right}: the right product is {raw[1].shape[1]}x{raw[1].shape[0]}, the "
+                            f"left {raw[0].shape[1]}x{raw[0].shape[0]}: a pair must have one size")
     say(f"{dataset.name}: rectifying from the {dataset.pds.left_model.kind} camera models")
-    rect = rectify_from_models(both[:, :width], both[:, width:], dataset.pds.left_model, dataset.pds.right_model)
+    rect = rectify_from_models(*products_to_uint8(*raw), dataset.pds.left_model, dataset.pds.right_model)
     left, right = (np.repeat(image[:, :, None], 3, axis=2) for image in (rect.left, rect.right))
     notes = list(rect.notes) + [f"arm frame: {dataset.pds.arm_source}"]
     T_arm = None
