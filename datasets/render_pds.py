@@ -129,18 +129,39 @@ def _scene_of(dataset):
     return scene
 
 
+def _rover_from_arm() -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R_ROVER_FROM_ARM, SHOULDER_ROVER_M
+    return T
+
+
+def seen_by(source: str | Path, model: CameraModel, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """What a camera `model` in the rover frame of the products made from `source` (e.g. a rectified camera
+    of such a pair) sees of the scene: (height, width) float64 depth along the model's axis A (m; inf where
+    nothing is hit) and uint16 labels (0 ground, else the rock's id). The truth a rectified pair's disparity
+    is checked against (f b / depth)."""
+    scene = _scene_of(load(source))
+    T_world_from_rover = np.linalg.inv(scene.T_arm_from_world) @ np.linalg.inv(_rover_from_arm())
+    renderer = Renderer(scene, np.random.default_rng(0))   # textures and noise do not matter here
+    _, hit, labels = renderer.render(_ModelCamera(model, T_world_from_rover, width, height), np.random.default_rng(0))
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    _, rays = unproject(model, np.stack([u.ravel(), v.ravel()], axis=1))
+    return hit.astype(np.float64) * (rays @ model.A).reshape(height, width), labels
+
+
 def _matrix(T: np.ndarray) -> str:
     return "[" + ", ".join(f"{v:.9g}" for v in T.ravel()) + "]"
 
 
 def pds_pair_from_rendered(source: str | Path, out: str | Path,
                            kind: Literal["CAHVOR", "CAHVORE"] = "CAHVOR", *, noise: bool = True,
-                           pixel_samples: int = PIXEL_SAMPLES) -> Path:
+                           pixel_samples: int = PIXEL_SAMPLES, noise_seed: int | None = None) -> Path:
     """Write `out`/ (dataset.toml, left.IMG, right.IMG, truth.json) from the rendered stereo scene `source`.
 
     noise: False draws the same raw pixels without sensor noise (an experiment's control: what the noise,
     resampled once by the rectification, does to the figures). pixel_samples: rays per pixel along each axis
-    (`PIXEL_SAMPLES`; 1: one ray at each pixel's centre, as before 2026-12-18).
+    (`PIXEL_SAMPLES`; 1: one ray at each pixel's centre, as before 2026-12-18). noise_seed: another draw of
+    the sensor noise (None: the products' own), to see how much a figure owes to one draw.
     """
     dataset = load(source)
     if dataset.kind != "stereo" or not dataset.rectified or dataset.arm is None or dataset.intrinsics is None:
@@ -148,8 +169,7 @@ def pds_pair_from_rendered(source: str | Path, out: str | Path,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     K = dataset.intrinsics.K
-    T_rover_from_arm = np.eye(4)
-    T_rover_from_arm[:3, :3], T_rover_from_arm[:3, 3] = R_ROVER_FROM_ARM, SHOULDER_ROVER_M
+    T_rover_from_arm = _rover_from_arm()
     T_rover_from_left = T_rover_from_arm @ dataset.arm.T_arm_from_camera
     R_left, C_left = T_rover_from_left[:3, :3], T_rover_from_left[:3, 3]
     C_right = C_left + dataset.baseline_m * R_left[:, 0]
@@ -162,7 +182,7 @@ def pds_pair_from_rendered(source: str | Path, out: str | Path,
     renderer = Renderer(scene, np.random.default_rng([scene.spec.seed, 1]))   # the shipped render's textures
     if not noise:
         renderer.noise_sigma = 0.0
-    noise_rng = np.random.default_rng([scene.spec.seed, 4])
+    noise_rng = np.random.default_rng([scene.spec.seed, 4] + ([] if noise_seed is None else [int(noise_seed)]))
     width, height = dataset.image_size
     for side in ("LEFT", "RIGHT"):
         camera = _ModelCamera(models[side], T_world_from_rover, width, height)

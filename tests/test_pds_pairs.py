@@ -223,9 +223,7 @@ def test_rectified_rendered_pair_matches_the_ground_like_a_pinhole_pair(tmp_path
     the matcher's gross errors on the ground (> 0.5 px from the true disparity of the rectified cameras) stay
     near the shipped pinhole pair's 0.31 %. One ray per raw pixel (pixel_samples=1) gives 1.9 %: the resampling
     turned the aliased texture into false matches (docs/notes/stereo.md, decision 13). Tuning scene."""
-    from datasets.camera_models import unproject
-    from datasets.render import Renderer
-    from datasets.render_pds import R_ROVER_FROM_ARM, SHOULDER_ROVER_M, _ModelCamera, _scene_of, pds_pair_from_rendered
+    from datasets.render_pds import pds_pair_from_rendered, seen_by
     from pipeline.reconstruction import reconstruct
 
     source = RENDERED / "rover-stereo-a"
@@ -235,17 +233,24 @@ def test_rectified_rendered_pair_matches_the_ground_like_a_pinhole_pair(tmp_path
     rec = reconstruct(dataset)
     height, width = rec.disparity.shape
     rect_left, _, _ = rectified_models(dataset.pds.left_model, dataset.pds.right_model, (width, height))
-    scene = _scene_of(datasets.load(source))
-    T_rover_from_arm = np.eye(4)
-    T_rover_from_arm[:3, :3], T_rover_from_arm[:3, 3] = R_ROVER_FROM_ARM, SHOULDER_ROVER_M
-    T_world_from_rover = np.linalg.inv(scene.T_arm_from_world) @ np.linalg.inv(T_rover_from_arm)
-    renderer = Renderer(scene, np.random.default_rng(0))
-    _, hit, labels = renderer.render(_ModelCamera(rect_left, T_world_from_rover, width, height),
-                                     np.random.default_rng(0))
-    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    _, rays = unproject(rect_left, np.stack([u.ravel(), v.ravel()], axis=1))
-    true = rec.intrinsics.fx * rec.baseline_m / (hit * (rays @ rect_left.A).reshape(height, width))
+    depth, labels = seen_by(source, rect_left, width, height)
+    true = rec.intrinsics.fx * rec.baseline_m / depth
     error = rec.disparity - true
     ground = rec.measured & np.isfinite(error) & (labels == 0)
     assert ground.mean() > 0.6
     assert np.mean(np.abs(error[ground]) > 0.5) < 0.01
+
+
+def test_the_pds_bench_counts_gross_disparity_errors_on_the_truths_ground_and_rocks():
+    from reports.benchmarks.pds import gross_errors
+
+    labels = np.zeros((4, 5), np.uint16)
+    labels[:, 3:] = 2                                      # 8 rock pixels, 12 ground pixels
+    true = np.full((4, 5), 10.0)
+    disparity = true + 0.2
+    disparity[0, :3] = 11.0                                # 3 of the ground's 12 estimates off by 1 px
+    disparity[:, 4] = np.nan                               # 4 rock pixels without an estimate
+    disparity[1, 3] = 9.0                                  # 1 of the 4 rock estimates off
+    figures = gross_errors(disparity.astype(np.float32), true, labels)
+    assert figures == {"ground_gross_pct": 25.0, "ground_estimated_pct": 100.0,
+                       "rocks_gross_pct": 25.0, "rocks_estimated_pct": 50.0}

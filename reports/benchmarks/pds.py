@@ -5,8 +5,10 @@ Tuning half: rover-stereo-a (seed 101), which the test thresholds in tests/test_
 Checking half: rover-stereo-b, bench-stereo-a, bench-stereo-b (the other shipped stereo scenes). Per scene and
 lens: rocks matched to truth, median / p90 footprint area error (the size the fuzzy system gets), median
 distance error, the largest TIndex difference from the pinhole pair, whether the truth rocks are ranked in the
-same order; and the rectification's own check (the raw-to-rectified homography's fit). The rover products
-are single band, so the pinhole pair is also run in grey ("grey": the same pair, colour dropped).
+same order; the rectification's own check (the raw-to-rectified homography's fit); and the matcher's gross
+errors (`gross_errors`: the written disparity against the true disparity of the rectified cameras, on the
+truth's ground and rock pixels). The rover products are single band, so the pinhole pair is also run in grey
+("grey": the same pair, colour dropped).
 `checking_pooled`: each lens's area errors over all the checking scenes' rocks (`pooled`).
 Record: docs/notes/stereo.md, decision 13.
 """
@@ -39,6 +41,38 @@ def _figures(results: dict) -> tuple[dict, dict]:
             "distance_error_median_cm": round(float(np.median(distance)), 2) if distance else None}, targets
 
 
+def gross_errors(disparity: np.ndarray, true: np.ndarray, labels: np.ndarray) -> dict:
+    """% of the finite estimates (measured or filled) more than 0.5 px from the true disparity, on the true
+    ground (labels 0) and on the rocks (labels > 0), with the share of each that has an estimate."""
+    error = np.abs(disparity.astype(np.float64) - true)
+    out = {}
+    for name, where in (("ground", labels == 0), ("rocks", labels > 0)):
+        known = where & np.isfinite(error)
+        out[f"{name}_gross_pct"] = round(100 * float(np.mean(error[known] > 0.5)), 2) if known.any() else None
+        out[f"{name}_estimated_pct"] = round(100 * float(known.sum() / max(1, where.sum())), 1)
+    return out
+
+
+def _truth_disparity(source: Path, folder: Path, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """(true disparity, labels) in the rectified left image the run of `folder` matched in."""
+    import cv2
+
+    import datasets
+    from datasets.pfm import read_pfm
+
+    if kind == "grey":
+        return read_pfm(source / "disparity_true.pfm"), cv2.imread(str(source / "labels.png"), cv2.IMREAD_UNCHANGED)
+    from datasets.camera_models import pinhole
+    from datasets.render_pds import seen_by
+    from pipeline.reconstruction.rectify_models import rectified_models
+
+    dataset = datasets.load(folder)
+    width, height = dataset.image_size
+    left, right, _ = rectified_models(dataset.pds.left_model, dataset.pds.right_model, (width, height))
+    depth, labels = seen_by(source, left, width, height)
+    return pinhole(left).fx * float(np.linalg.norm(right.C - left.C)) / depth, labels
+
+
 def pooled(errors: dict[str, list[float]]) -> dict:
     """Per lens, the area errors (%) of every matched rock of the checking scenes pooled: n, median, p90, and
     each over the grey pinhole pair's (the products are single band). A p90 over one scene's 7-8 rocks is its
@@ -69,6 +103,7 @@ def _grey_copy(source: Path, out: Path) -> Path:
 
 
 def run() -> dict:
+    from datasets.pfm import read_pfm
     from datasets.render_pds import pds_pair_from_rendered
     from reports.cli import main
 
@@ -85,6 +120,8 @@ def run() -> dict:
                         for kind in ("CAHVOR", "CAHVORE")]
             main(["run", *map(str, folders), "--out", str(work / "out"), "--no-progress", "--force"])
             base, base_targets = _figures(json.loads((work / "out" / scene / "results.json").read_text()))
+            base.update(gross_errors(read_pfm(work / "out" / scene / "disparity.pfm"),
+                                     *_truth_disparity(root / scene, folders[1], "grey")))
             entry = {"half": half, "pinhole": base}
             if half == "checking":
                 checking["pinhole"] += _area_errors(base_targets)
@@ -98,6 +135,8 @@ def run() -> dict:
                     sorted(common, key=lambda k: base_targets[k]["rank"])   # the truth rocks' order
                 if not folder.name.endswith("-grey"):
                     lens["rectification_note"] = results["notes"][0]
+                true, labels = _truth_disparity(root / scene, folder, folder.name.rsplit("-", 1)[1])
+                lens.update(gross_errors(read_pfm(work / "out" / folder.name / "disparity.pfm"), true, labels))
                 entry[folder.name.rsplit("-", 1)[1]] = lens
                 if half == "checking":
                     checking[folder.name.rsplit("-", 1)[1]] += _area_errors(targets)
