@@ -13,6 +13,8 @@ pinhole pair, truth in the arm frame) and
   values in 16-bit MSB words like the flight products, grey (the rover's Navcams and Hazcams are single band);
 - maps the truth's and the science entries' pixels into the raw left image, keeps truth.json's arm-frame
   centroids, and writes dataset.toml with [arm] T_arm_from_rover (exact).
+`seen_by(source, model, width, height)` gives what any CAHV camera in that rover frame sees (depth, labels):
+the truth a rectified pair's disparity is checked against.
 """
 from __future__ import annotations
 
@@ -136,8 +138,8 @@ def _rover_from_arm() -> np.ndarray:
 
 
 def seen_by(source: str | Path, model: CameraModel, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """What a camera `model` in the rover frame of the products made from `source` (e.g. a rectified camera
-    of such a pair) sees of the scene: (height, width) float64 depth along the model's axis A (m; inf where
+    """What a CAHV camera `model` in the rover frame of the products made from `source` (e.g. a rectified
+    camera of such a pair) sees of the scene: (height, width) float64 depth along the model's axis A (m; inf where
     nothing is hit) and uint16 labels (0 ground, else the rock's id). The truth a rectified pair's disparity
     is checked against (f b / depth)."""
     scene = _scene_of(load(source))
