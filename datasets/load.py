@@ -502,6 +502,11 @@ def load(path: str | Path, *, max_megapixels: float = MAX_MEGAPIXELS) -> Dataset
         if bounding_box is None or bounding_box.shape != (2, 3) or not np.isfinite(bounding_box).all():
             raise reader.error("truth.bounding_box_world_m", "must be [[xmin, ymin, zmin], [xmax, ymax, zmax]]")
     arm = fields.pop("arm") if kind == "pds" else _arm(reader)
+    if kind == "colmap" and fields["model"] is None and arm is not None and fields["baseline_m"] is None \
+            and arm.ground_z_m is None:   # SfM alone has no scale, and the arm frame's distances need one
+        raise reader.error("camera.baseline_m", "missing key: a multi-view set without camera.model needs a metric "
+                                                "scale for its [arm] distances: camera.baseline_image and "
+                                                "camera.baseline_m, or arm.ground_z_m")
     self_mask = reader.file(camera, "camera", "self_mask", required=False)
     if self_mask is not None:
         mask_size = checked_image_size(self_mask, "camera.self_mask", max_megapixels)

@@ -303,12 +303,19 @@ def test_colmap_dataset_and_its_errors(tmp_path):
         (COLMAP.replace("baseline_m = 0.25", "baseline_m = 0"), "camera.baseline_m", "positive"),
         (COLMAP.replace('baseline_image = "images/002.png"\n', ""), "camera.baseline_image", "needs it"),
         (COLMAP + 'model = "sparse/0"\n', "camera.model", "not found"),
+        (COLMAP.replace('baseline_image = "images/002.png"\nbaseline_m = 0.25\n', "")
+         + "[arm]\nreach_m = 2.3\nT_arm_from_camera = [1,0,0,0, 0,0,1,0, 0,-1,0,1.2, 0,0,0,1]\n",
+         "camera.baseline_m", "metric scale"),
     ]
     for index, (toml, field, words) in enumerate(cases):
         folder = make_colmap(tmp_path / f"bad{index}", toml)
         with pytest.raises(DatasetError) as raised:
             load(folder)
         assert raised.value.field == field and words in raised.value.message, str(raised.value)
+    # the same set with the ground's height instead of the baseline loads (the camera's height gives the scale)
+    ground = COLMAP.replace('baseline_image = "images/002.png"\nbaseline_m = 0.25\n', "") + \
+        "[arm]\nreach_m = 2.3\nT_arm_from_camera = [1,0,0,0, 0,0,1,0, 0,-1,0,1.2, 0,0,0,1]\nground_z_m = -0.8\n"
+    assert load(make_colmap(tmp_path / "ground", ground)).arm.ground_z_m == -0.8
     folder = make_colmap(tmp_path / "nomodel", COLMAP + 'model = "sparse/0"\n')
     (folder / "sparse" / "0").mkdir(parents=True)
     (folder / "sparse" / "0" / "cameras.txt").write_text("")
