@@ -151,6 +151,36 @@ def test_height_scale_recovers_the_model_scale_from_the_cameras_height_above_lev
         height_scale(world, view, T, 1.2)
 
 
+def test_the_sfm_scale_comes_from_the_baseline_else_the_cameras_height_and_says_which(tmp_path):
+    """Two views 0.3 model units apart over a level ground 1.5 m below the reference camera, in a model shrunk
+    20 times: a 6 m baseline gives 20 and the height checks it; the height alone gives 20; neither gives 1."""
+    import dataclasses
+
+    from pipeline.reconstruction.multiview import View, _sfm_scale
+
+    rng = np.random.default_rng(2)
+    T = np.eye(4)
+    T[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]   # looking along the arm's +y, level
+    T[:3, 3] = [0.0, 0.0, 1.1]                                         # 1.5 m above a ground at z = -0.4
+    ground = np.c_[rng.uniform(-1, 1, 500), rng.uniform(1, 3, 500), np.full(500, -0.4)] / 20.0   # world = arm / 20
+    R = T[:3, :3].T
+    views = [View(name, np.zeros((2, 2, 3), np.uint8), np.eye(3), R, -R @ (T[:3, 3] + [dx, 0.0, 0.0]) / 20.0)
+             for name, dx in (("a.png", 0.0), ("b.png", 6.0))]
+    base = _colmap_dataset(tmp_path, [np.zeros((40, 60, 3), np.uint8)] * 2, baseline_m=6.0,
+                           arm=datasets.ArmConfig(reach_m=2.3, T_arm_from_camera=T, ground_z_m=-0.4))
+    notes = []
+    scale, how = _sfm_scale(base, views, ground, "a.png", "b.png", notes)
+    assert scale == pytest.approx(20.0) and "baseline" in how
+    assert len(notes) == 1 and "scale check" in notes[0] and "0.00 % from the baseline" in notes[0]
+    notes = []
+    scale, how = _sfm_scale(dataclasses.replace(base, baseline_m=None), views, ground, "a.png", None, notes)
+    assert scale == pytest.approx(20.0, rel=1e-6) and "height above the ground" in how and notes == []
+    notes = []
+    no_ground = dataclasses.replace(base, baseline_m=None, arm=dataclasses.replace(base.arm, ground_z_m=None))
+    scale, how = _sfm_scale(no_ground, views, ground, "a.png", None, notes)
+    assert scale == 1.0 and "no metric scale" in notes[0]
+
+
 @pytest.mark.slow
 def test_sfm_without_the_model_recovers_the_rendered_cameras(tmp_path):
     import tempfile
