@@ -163,11 +163,11 @@ def rock_inputs(target, rec, sigma: np.ndarray, heights: np.ndarray | None = Non
     s_pix = sigma[target.mask]
     finite = np.isfinite(d) & np.isfinite(s_pix)
     z = rec.points_camera[..., 2][target.mask]
+    depth_cm = 100.0 * float(np.nanmedian(z)) if np.isfinite(z).any() else float("nan")
     inputs = RockInputs(
         disparity_px=float(np.median(d[finite])) + rec.doffs if finite.any() else float("nan"),
         sigma_px=float(np.median(s_pix[finite])) if finite.any() else 1.0,
-        pixel_cm=100.0 * float(np.nanmedian(z)) / rec.intrinsics.fx if np.isfinite(z).any() else 0.0,
-        depth_cm=100.0 * float(np.nanmedian(z)) if np.isfinite(z).any() else float("nan"),
+        pixel_cm=depth_cm / rec.intrinsics.fx if np.isfinite(depth_cm) else 0.0, depth_cm=depth_cm,
         length_cm=float(target.length_cm), width_cm=float(target.width_cm), height_cm=float(target.height_cm),
         centroid_arm_m=np.asarray(target.centroid_arm_m, dtype=np.float64),
         camera_arm_m=np.asarray(rec.T_arm_from_camera, dtype=np.float64)[:3, 3],

@@ -126,6 +126,7 @@ def run() -> dict:
             if half == "checking":
                 checking["pinhole"] += _area_errors(base_targets)
             for folder in folders[1:]:   # grey, cahvor, cahvore
+                version = folder.name.rsplit("-", 1)[1]
                 results = json.loads((work / "out" / folder.name / "results.json").read_text())
                 lens, targets = _figures(results)
                 common = sorted(set(targets) & set(base_targets))
@@ -133,13 +134,13 @@ def run() -> dict:
                                                           for k in common), 3) if common else None
                 lens["ranking_identical"] = sorted(common, key=lambda k: targets[k]["rank"]) == \
                     sorted(common, key=lambda k: base_targets[k]["rank"])   # the truth rocks' order
-                if not folder.name.endswith("-grey"):
+                if version != "grey":
                     lens["rectification_note"] = results["notes"][0]
-                true, labels = _truth_disparity(root / scene, folder, folder.name.rsplit("-", 1)[1])
+                true, labels = _truth_disparity(root / scene, folder, version)
                 lens.update(gross_errors(read_pfm(work / "out" / folder.name / "disparity.pfm"), true, labels))
-                entry[folder.name.rsplit("-", 1)[1]] = lens
+                entry[version] = lens
                 if half == "checking":
-                    checking[folder.name.rsplit("-", 1)[1]] += _area_errors(targets)
+                    checking[version] += _area_errors(targets)
             figures["scenes"][scene] = entry
     figures["checking_pooled"] = pooled(checking)
     return figures

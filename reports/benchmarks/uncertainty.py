@@ -101,7 +101,8 @@ def rock_rows(scenes, table=None) -> list[dict]:
             c = np.asarray(truth.centroid_arm_m, dtype=float)
             d_error = rec.disparity[target.mask] - scene["true_disparity"][target.mask]
             rows.append({
-                "scene": scene["name"], "id": target.id, "inputs": rock_inputs(target, rec, sigma, scene["heights"], scene["occupied"]),
+                "scene": scene["name"], "id": target.id,
+                "inputs": rock_inputs(target, rec, sigma, scene["heights"], scene["occupied"]),
                 "reach_cm": scene["reach_cm"], "sv": float(target.sv), "truth_sv": float(truth.sv),
                 "cut": bool(target.touches_border),
                 "measured": {"size_cloud": target.size_cloud_cm2, "size_five_point": target.size_five_point_cm2,
