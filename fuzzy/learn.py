@@ -14,6 +14,9 @@ product firing, a and c its output set's area and centroid. Changing one cell ch
 2. fuzzy.calibrate's consequent search: coordinate moves, one cell to each other set in turn, kept if the loss
    falls, over tables that keep the order (never lower for a bigger size or a higher SV, never higher for a worse
    orientation or a farther rock: a move that would break it carries the cells above or below it along).
+3. `tindex` labels only: that least-squares table (the most probable whole table under Gaussian noise) starts a
+   Gibbs sampler of the posterior over ordered tables, and each cell takes its most probable set (the estimator
+   of the most cells right: it differs from least squares on the cells the labels pin down weakly).
 
 Losses: `tindex` labels: mean squared error; `touchable`: squared hinge 2 points either side of the threshold;
 `rank` (per scene, 1 = best): the mean over ordered pairs within a scene of a sigmoid (2 points wide) of how far
@@ -34,6 +37,7 @@ from fuzzy.vectorised import VectorisedSystem
 DIRECTION = {"size": +1, "sv": +1, "orientation": -1, "distance": -1}   # +1: a later term is never lower
 HINGE = 2.0
 RANK_SCALE = 2.0       # points: the rank loss's sigmoid width
+POSTERIOR_DRAWS = 500  # Gibbs passes of `posterior_marginals` (the marginals settle by then: fuzzy-design.md 10)
 
 
 @dataclass
@@ -265,17 +269,75 @@ def search(problem: Problem, loss: Loss, table: np.ndarray, rows=slice(None), sw
     return table
 
 
-def learn(problem: Problem, loss: Loss, rows=None, sweeps: int = 8, smooth: float = 0.0) -> np.ndarray:
-    """Wang-Mendel from the samples `rows` (default all), then the search."""
+def posterior_marginals(problem: Problem, loss: Loss, table: np.ndarray, draws: int = POSTERIOR_DRAWS,
+                        seed: int = 0) -> np.ndarray:
+    """(C, K) posterior probability of each level for each cell, `tindex` labels: Gibbs sampling started from
+    `table` (an ordered one, e.g. the search's).
+
+    The model: labels = the table's index + Gaussian noise, every table that keeps the order equally likely a
+    priori; the noise variance is the residual one, SSE / (N - fired cells) at `table` (the least-squares one).
+    Each pass draws every cell in turn from its conditional (the levels its neighbours in the order allow, weighted
+    by the likelihood); the first fifth of the passes is discarded, the rest averaged (Rao-Blackwellised). The
+    seed is fixed, so a learn is reproducible."""
+    rng = np.random.default_rng(seed)
+    f_all, y = problem.firing, loss.y
+    n, c = f_all.shape
+    k = len(problem.a)
+    ac, a = problem.ac, problem.a
+    table = [int(v) for v in table]
+    num, den = problem.fixed_num + f_all @ ac[table], problem.fixed_den + f_all @ a[table]
+    rows = [np.flatnonzero(f_all[:, i] > 0) for i in range(c)]
+    fire, y_rows = [f_all[r, i][:, None] for i, r in enumerate(rows)], [y[r, None] for r in rows]
+    le = [set(problem.above[i]) - {i} for i in range(c)]        # direct neighbours suffice: every table is ordered
+    up = [[j for j in le[i] if not any(j in le[m] for m in le[i] - {j})] for i in range(c)]
+    down = [[j for j in range(c) if i in up[j]] for i in range(c)]
+    sigma2 = max(float(np.sum((num / den - y) ** 2)) / max(n - sum(len(r) > 0 for r in rows), 1), 1e-12)
+    marginals = np.zeros((c, k))
+    for sweep in range(draws):
+        u = rng.random(c)
+        for i in rng.permutation(c).tolist():
+            lo = max((table[j] for j in down[i]), default=0)
+            hi = min((table[j] for j in up[i]), default=k - 1)
+            if len(rows[i]) == 0 or lo == hi:          # nothing to weigh: the levels allowed are equally likely
+                p = np.full(hi - lo + 1, 1.0 / (hi - lo + 1))
+                j = min(int(u[i] * len(p)), len(p) - 1)
+                table[i] = lo + j
+            else:
+                r, cur = rows[i], table[i]
+                n2 = num[r, None] + fire[i] * (ac[lo:hi + 1] - ac[cur])
+                d2 = den[r, None] + fire[i] * (a[lo:hi + 1] - a[cur])
+                sse = ((n2 / d2 - y_rows[i]) ** 2).sum(axis=0)
+                p = np.exp((sse.min() - sse) / (2 * sigma2))
+                p /= p.sum()
+                j = min(int(np.searchsorted(np.cumsum(p), u[i])), len(p) - 1)
+                if lo + j != cur:
+                    num[r], den[r], table[i] = n2[:, j], d2[:, j], lo + j
+            if sweep >= draws // 5:
+                marginals[i, lo:hi + 1] += p
+    return marginals / marginals.sum(axis=1, keepdims=True)
+
+
+def learn(problem: Problem, loss: Loss, rows=None, sweeps: int = 8, smooth: float = 0.0,
+          draws: int = POSTERIOR_DRAWS) -> np.ndarray:
+    """The learned table (levels) from the samples `rows` (default all): Wang-Mendel, then the search (the
+    least-squares / lowest-loss table). For `tindex` labels, `draws` > 0 and no `smooth` penalty, each cell then
+    takes its most probable level under the posterior (`posterior_marginals`, started from that table): the
+    estimator that maximises the expected share of cells right, where least squares maximises the chance that all
+    72 are; it differs on the cells the labels pin down weakly. Where those modes break the order (not seen on the
+    30 noise draws of fuzzy-design.md 10), the table is made monotone."""
     rows = np.arange(len(loss.y)) if rows is None else np.asarray(rows)
     sub = Problem(problem.firing[rows], problem.fixed_num[rows], problem.fixed_den[rows], problem.ac, problem.a,
                   problem.levels, problem.cells, problem.above, problem.below, problem.adjacent)
     part = loss.subset(rows)
-    return search(sub, part, wang_mendel(sub, part), sweeps=sweeps, smooth=smooth)
+    table = search(sub, part, wang_mendel(sub, part), sweeps=sweeps, smooth=smooth)
+    if part.kind != "tindex" or draws <= 0 or smooth:
+        return table
+    mode = np.argmax(posterior_marginals(sub, part, table, draws), axis=1)
+    return mode if order_ok(sub, mode) else monotone(sub, mode)
 
 
 def cross_validate(problem: Problem, loss: Loss, folds: int = 5, seed: int = 0, sweeps: int = 8,
-                   smooth: float = 0.0) -> dict:
+                   smooth: float = 0.0, draws: int = POSTERIOR_DRAWS) -> dict:
     """k-fold error of `learn`: tindex RMSE and max |error| (points), touchable accuracy or rank pair agreement."""
     n = len(loss.y)
     if folds < 2 or folds > n:
@@ -294,7 +356,7 @@ def cross_validate(problem: Problem, loss: Loss, folds: int = 5, seed: int = 0, 
         test, train = np.flatnonzero(fold == k), np.flatnonzero(fold != k)
         if len(test) == 0 or len(train) == 0:
             continue
-        table = learn(problem, loss, train, sweeps, smooth)
+        table = learn(problem, loss, train, sweeps, smooth, draws)
         t[test] = problem.predict(table, test)
     ok = np.isfinite(t)
     out = {"folds": folds, "kind": loss.kind, "smooth": smooth, "loss": loss(t[ok]) if loss.kind != "rank" else

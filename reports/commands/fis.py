@@ -256,10 +256,11 @@ LABELS = {"tindex": "tindex", "paper_tindex": "tindex", "touchable": "touchable"
 @dataclass
 class Learn:
     """Learn a rule base from labelled targets (fuzzy/learn.py): the consequents of the base rule file's rule
-    tables, by Wang-Mendel and then fuzzy.calibrate's consequent search over monotone tables, with k-fold
-    cross-validation. SAMPLES are CSVs with the columns `score` reads (id,size_cm2,orientation_deg,distance_cm,sv)
-    and a label: tindex (or paper_tindex), touchable (yes/no), or rank (1 = best, per `scene` column). Writes a rule
-    file `run --rules` accepts, the cross-validated error in its header, and prints which cells the samples leave
+    tables, by Wang-Mendel and then fuzzy.calibrate's consequent search over monotone tables (tindex labels: then
+    each cell's most probable consequent under the posterior), with k-fold cross-validation. SAMPLES are CSVs
+    with the columns `score` reads (id,size_cm2,orientation_deg,distance_cm,sv) and a label: tindex (or
+    paper_tindex), touchable (yes/no), or rank (1 = best, per `scene` column). Writes a rule file `run --rules`
+    accepts, the cross-validated error in its header, and prints which cells the samples leave
     undetermined. Example: touchability fis learn datasets/paper/table1.csv datasets/paper/table4.csv
     --reach-cm 230 100 -o learned.toml"""
 
@@ -279,6 +280,8 @@ class Learn:
     """Seed of the folds."""
     sweeps: int = 8
     """Most passes of the consequent search."""
+    posterior_draws: int = 500
+    """tindex labels: Gibbs passes for each cell's most probable consequent (0: keep the least-squares table)."""
     threshold: float = 80.0
     """Touchable means TIndex above this (for touchable labels)."""
 
@@ -321,11 +324,13 @@ class Learn:
                 cols["scene"].append(f"{path}:{row.get('scene', '')}")
         x = {k: np.array(v, dtype=float) for k, v in cols.items() if k != "scene"}
         loss = Loss(kind, x["y"], threshold=self.threshold, scene=np.array(cols["scene"]))
+        if self.posterior_draws < 0:
+            raise FuzzyInputError(f"--posterior-draws must be >= 0, got {self.posterior_draws}")
         if not 2 <= self.folds <= len(x["y"]):
             raise FuzzyInputError(f"--folds must lie in 2..{len(x['y'])} (the samples), got {self.folds}")
         problem = build_problem(spec, x["size_cm2"], x["distance_cm"], x["orientation_deg"], x["sv"], x["reach"])
-        cv = cross_validate(problem, loss, self.folds, self.seed, self.sweeps)
-        table = learn(problem, loss, sweeps=self.sweeps)
+        cv = cross_validate(problem, loss, self.folds, self.seed, self.sweeps, draws=self.posterior_draws)
+        table = learn(problem, loss, sweeps=self.sweeps, draws=self.posterior_draws)
         influence = identifiability(problem, table)
         fixed = [", ".join(f"{k} {v}" for k, v in t["fixed"].items()) for t in spec.meta["rule_tables"]]
         loose = [f"{fixed[problem.cells[i][0]]}: {problem.cells[i][1]}/{problem.cells[i][2]}"
@@ -336,6 +341,8 @@ class Learn:
                   f"({len(x['y'])} samples, label {kind}), base rule file {base_path.name}:",
                   "Wang-Mendel, then fuzzy.calibrate's consequent search over monotone rule tables. Only the rule",
                   "tables are learned; every other line (membership functions, specific rules, why texts) is the base's.",
+                  *([f"Then each cell takes its most probable set under the posterior (Gibbs, {self.posterior_draws} "
+                     "passes; fuzzy/learn.py)."] if kind == "tindex" and self.posterior_draws else []),
                   f"{self.folds}-fold cross-validated error (seed {self.seed}): {_cv_text(cv)}.",
                   f"Training error: {_train_text(kind, fitted, loss)}; {int(np.sum(table != base_table))} of "
                   f"{len(table)} consequents differ from the base file's.",
