@@ -11,8 +11,8 @@ import pytest
 
 from fuzzy import TouchabilitySystem
 from fuzzy.calibrate import order_ok as calibrate_order_ok
-from fuzzy.learn import (Loss, build_problem, ceiling, identifiability, learn, monotone, order_ok, scene_ranks,
-                         table_levels, wang_mendel)
+from fuzzy.learn import (Loss, build_problem, ceiling, identifiability, learn, monotone, order_ok,
+                         posterior_marginals, scene_ranks, table_levels, wang_mendel)
 from reports.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,6 +64,19 @@ def test_noisy_labels_and_ranks_only_recover_most_consequents(shipped):
     assert ident.min() > 0.1 and np.median(ident) > 3    # every cell moves some of these samples
 
 
+def test_the_posterior_mode_gets_more_cells_right_than_least_squares_and_keeps_the_order(shipped):
+    fis, x, y, problem, truth = shipped
+    clean = posterior_marginals(problem, Loss("tindex", y), truth, draws=20)
+    assert np.allclose(clean.sum(axis=1), 1) and np.all(clean[np.arange(72), truth] > 0.99)
+    # noise seed 210, one of the draws the estimator was chosen on (fuzzy-design.md 10): least squares gets 56 of
+    # the 72 cells, the posterior mode 60
+    loss = Loss("tindex", y + np.random.default_rng(210).normal(0, 5, len(y)))
+    least_squares, mode = learn(problem, loss, draws=0), learn(problem, loss)
+    assert loss(problem.predict(least_squares)) < loss(problem.predict(truth))    # below the truth's error already
+    assert np.sum(mode == truth) >= np.sum(least_squares == truth) + 3
+    assert order_ok(problem, mode)
+
+
 def test_the_ceiling_is_whole_on_exact_labels_and_falls_with_noise(shipped):
     fis, x, y, problem, truth = shipped
     assert ceiling(problem, Loss("tindex", y), truth) == 1.0       # exact labels pin every fired cell
@@ -86,7 +99,7 @@ def test_learn_cli_writes_a_rule_file_run_and_score_accept(tmp_path, capsys):
         for i, row in enumerate(zip(x[0], x[2], x[1], x[3], y), start=1):
             writer.writerow([i, *(f"{v:.4f}" for v in row)])
     out = tmp_path / "learned.toml"
-    assert main(["fis", "learn", str(samples), "-o", str(out), "--folds", "3"]) == 0
+    assert main(["fis", "learn", str(samples), "-o", str(out), "--folds", "3", "--posterior-draws", "100"]) == 0
     said = capsys.readouterr().out
     text = out.read_text()
     assert text.startswith("# Learned by `touchability fis learn` from samples.csv (400 samples, label tindex)")
