@@ -27,7 +27,9 @@ def _targets(n, seed):
     return rng.uniform(0, 1200, n), rng.uniform(0, 230, n), rng.uniform(-90, 90, n), rng.uniform(0, 160, n)
 
 
-def learning() -> dict:
+def learning(noise_seed: int = 100, draws: int = 10) -> dict:
+    """The learning figures; the noisy labels use noise seeds noise_seed .. noise_seed + draws - 1 (the bench's
+    100-109 check the learner; 200-219 are the draws its estimator was chosen on: fuzzy-design.md 10)."""
     from fuzzy import TouchabilitySystem
     from fuzzy.learn import Loss, build_problem, ceiling, identifiability, learn, scene_ranks, table_levels
     from reports.fis_study import paper_targets
@@ -40,8 +42,8 @@ def learning() -> dict:
     fresh = build_problem(fis.spec, *_targets(10_000, 99), 230.0)
     table = learn(problem, Loss("tindex", y))
     noisy, ceilings = [], []
-    for k in range(10):
-        loss = Loss("tindex", y + np.random.default_rng(100 + k).normal(0, 5, len(y)))
+    for k in range(draws):
+        loss = Loss("tindex", y + np.random.default_rng(noise_seed + k).normal(0, 5, len(y)))
         noisy.append(float(np.mean(learn(problem, loss) == truth)))
         ceilings.append(ceiling(problem, loss, truth))   # the same draw, every other cell told
     scene = np.arange(len(y)) // 8
@@ -68,7 +70,7 @@ def learning() -> dict:
         "paper_cells_equal_shipped": int(np.sum(paper_table == table_levels(pp, fis.spec))),
         "targets_met": {"clean >= 95 %": bool(np.mean(table == truth) >= 0.95),
                         "fresh <= 2 points": bool(np.max(np.abs(fresh.predict(table) - fresh.predict(truth))) <= 2),
-                        "noise5 >= 85 % (mean of 10 draws)": bool(np.mean(noisy) >= 0.85)},
+                        f"noise5 >= 85 % (mean of {draws} draws)": bool(np.mean(noisy) >= 0.85)},
     }
 
 
