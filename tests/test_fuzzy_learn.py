@@ -54,8 +54,9 @@ def test_2000_shipped_targets_give_back_the_shipped_consequents(shipped):
 def test_noisy_labels_and_ranks_only_recover_most_consequents(shipped):
     fis, x, y, problem, truth = shipped
     noisy = y + np.random.default_rng(101).normal(0, 5, len(y))
-    # Measured over 10 noise draws: 76-90 %, mean 83 % (the issue asks 85 %: not met; see fuzzy-design.md)
-    assert np.mean(learn(problem, Loss("tindex", noisy)) == truth) >= 0.75
+    # Measured over the bench's 10 noise draws: 83-92 %, mean 87 % (least squares alone: 76-90 %, mean 83 %; the
+    # issue asks 85 %; see fuzzy-design.md 10)
+    assert np.mean(learn(problem, Loss("tindex", noisy)) == truth) >= 0.80
     scene = np.arange(len(y)) // 8
     rank = scene_ranks(y, scene)
     table = learn(problem, Loss("rank", rank, scene=scene))
