@@ -47,17 +47,17 @@ class UncertaintyModel:
     `python -m reports.benchmarks.uncertainty calibrate`: k_d and the residuals so that the tuning half's 90 %
     intervals cover 90 % of the truth; boundary_px fixed at one pixel (the issue's +-1 px)."""
 
-    rock_disparity_factor: float = 0.344
+    rock_disparity_factor: float = 0.353
     boundary_px: float = 1.0
-    size_log_sd: float = 8.6
+    size_log_sd: float = 6.7
     """sd of log size for a footprint of one pixel (it is divided by the root of the footprint in pixels)."""
-    five_point_log_sd: float = 14.0
+    five_point_log_sd: float = 11.8
     """The same for the five-point size."""
-    along_ground: float = 2.65
+    along_ground: float = 3.0
     """Centroid residual along the camera's horizontal ray, in units of the local ground's spread."""
-    across_ground: float = 1.05
+    across_ground: float = 1.4
     """Across that ray (horizontal), in the same units."""
-    height_ground: float = 0.74
+    height_ground: float = 0.88
     """Height residual (cm), in units of the local ground's spread (`RockInputs.ground_spread`)."""
 
 

@@ -29,9 +29,9 @@ WINDOW = 5
 
 SIGMA_TABLE = np.array([
     # measured: rows texture (blank, weak, textured), columns roughness (smooth, curved, edge)
-    [[0.214, 0.277, 0.459], [0.130, 0.204, 0.554], [0.107, 0.178, 0.641]],
+    [[0.213, 0.273, 0.466], [0.130, 0.203, 0.519], [0.109, 0.179, 0.625]],
     # filled by the WLS filter (blank and at an edge: the fill of sky and backdrop beside a rock's top)
-    [[1.057, 1.131, 102.288], [0.647, 0.764, 4.458], [0.530, 0.615, 2.266]],
+    [[0.967, 1.089, 102.836], [0.629, 0.717, 4.819], [0.555, 0.628, 2.293]],
 ], dtype=np.float32)
 """(2, 3, 3) sigma_d in px: [filled][texture bin][roughness bin] (see the module docstring)."""
 

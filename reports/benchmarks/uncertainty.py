@@ -1,18 +1,20 @@
 """Benchmark "uncertainty": are the 90 % intervals and p_touchable honest, on scenes they were not tuned on?
 
 Split by seed (docs/notes/uncertainty.md): the TUNING half (the four shipped stereo scenes under
-datasets/rendered and held-out seeds 111, 112, 211, 212, 311, 312, 411, 412) set the per-pixel sigma_d table
+datasets/rendered, held-out seeds 111, 112, 211, 212, 311, 312, 411, 412 and the even seeds of 115-122, 215-222,
+315-322, 415-422) set the per-pixel sigma_d table
 (`pipeline.reconstruction.disparity_sigma.SIGMA_TABLE`) and the draws' constants
 (`pipeline.measurement.uncertainty.UncertaintyModel`): `python -m reports.benchmarks.uncertainty calibrate`
-prints them. The CHECKING half (held-out seeds 113, 114, 213, 214, 313, 314, 413, 414, rendered at bench time,
-as reports/benchmarks/rocks.py renders its held-out scenes) is what `run` (the bench) reports:
+prints them. The CHECKING half (held-out seeds 113, 114, 213, 214, 313, 314, 413, 414 and the odd seeds of the
+same four ranges, rendered at bench time as reports/benchmarks/rocks.py renders its held-out scenes: `home_scene`)
+is what `run` (the bench) reports:
 - the calibration curve: quantiles of |disparity error| / sigma_d over every pixel with an estimate, beside the
   half-normal's (1.0 at 68.27 %, 1.645 at 90 %);
 - coverage of each 90 % interval (size by the point cloud and by the five-point method, distance, orientation,
   height; TIndex against the TIndex the fuzzy system gives on the true inputs) and its median width, over the matched
   rocks in reach (true distance <= reach) that are not cut (seen by both cameras, inside the image);
 - the Brier score of p_touchable against the true-input decision (true TIndex > 80), beside the 0/1 decision's.
-Targets (issue 22): every coverage in 85..95 %, Brier(p_touchable) < Brier(0/1). The same figures also on 20
+Targets (issue 22): every coverage in 85..95 %, Brier(p_touchable) < Brier(0/1). The same figures also on the 60
 scenes of the randomized world's checking half (`world_check`: another generator). The time the step adds to a
 run is in the end_to_end bench (stage "uncertainty" of timings.json).
 """
@@ -25,21 +27,31 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-TUNING_SEEDS = (111, 112, 211, 212, 311, 312, 411, 412)
-CHECKING_SEEDS = (113, 114, 213, 214, 313, 314, 413, 414)
+_MORE = tuple(s for base in (100, 200, 300, 400) for s in range(base + 15, base + 23))
+TUNING_SEEDS = (111, 112, 211, 212, 311, 312, 411, 412, *(s for s in _MORE if s % 2 == 0))
+CHECKING_SEEDS = (113, 114, 213, 214, 313, 314, 413, 414, *(s for s in _MORE if s % 2 == 1))
 THRESHOLD = 80.0
 QUANTITIES = ("size_cloud", "size_five_point", "distance", "orientation", "height")
 
 
-def held_out_scenes(seeds, root: Path) -> list:
-    """Render the held-out scenes of reports/benchmarks/rocks.py with these seeds under root; their Datasets."""
-    from datasets.render import SceneSpec, render_scene
-    from pipeline.measurement import rendered_stereo_scenes
-    from reports.benchmarks.rocks import HELD_OUT_SCENES
+def home_scene(seed: int):
+    """The SceneSpec of a held-out scene of our renderer, as reports/benchmarks/rocks.py's HELD_OUT_SCENES make
+    them: seeds 1xx and 3xx the rover rig (reach 2.3 m, 9 rocks), 2xx and 4xx the bench rig (1.0 m, 8 rocks)."""
+    from datasets.render import SceneSpec
 
-    for name, seed, reach_m, rocks in HELD_OUT_SCENES:
-        if seed in seeds:
-            render_scene(SceneSpec(name=name, seed=seed, reach_m=reach_m, rocks=rocks), root / name)
+    rover = (seed // 100) % 2 == 1
+    name = f"{'rover' if rover else 'bench'}-held-out-{seed}"
+    return SceneSpec(name=name, seed=seed, reach_m=2.3 if rover else 1.0, rocks=9 if rover else 8)
+
+
+def held_out_scenes(seeds, root: Path) -> list:
+    """Render the held-out scenes (`home_scene`) of these seeds under root; their Datasets."""
+    from datasets.render import render_scene
+    from pipeline.measurement import rendered_stereo_scenes
+
+    for seed in seeds:
+        spec = home_scene(seed)
+        render_scene(spec, root / spec.name)
     return rendered_stereo_scenes(root)
 
 
@@ -212,7 +224,7 @@ def calibrate(rows_scenes, n: int = 1000) -> dict:
             "calibration_curve_tuning": calibration_curve(np.concatenate(errors), np.concatenate(sigmas))}
 
 
-WORLD_SEEDS = tuple(range(1, 40, 2))
+WORLD_SEEDS = tuple(range(1, 120, 2))
 """Checking-half seeds of the randomized world (reports/benchmarks/rocks_world.py: odd seeds), another generator."""
 
 
@@ -223,7 +235,7 @@ def world_check(system) -> dict:
     from reports.benchmarks.rocks_world import cached_scenes
 
     _, folders, _ = cached_scenes(WORLD_SEEDS)
-    rows = evaluated(rock_rows(collect([load(folders[s]) for s in WORLD_SEEDS])))
+    rows = evaluated([row for s in WORLD_SEEDS for row in rock_rows(collect([load(folders[s])]))])
     checked = [r for r in rows if in_reach(r)]
     figures = {q: coverage(checked, q) for q in QUANTITIES}
     figures["tindex"] = tindex_check(checked, system)
@@ -237,11 +249,14 @@ def run() -> dict:
     from fuzzy import TouchabilitySystem
     from pipeline.reconstruction.disparity_sigma import HALF_NORMAL_QUANTILES, SIGMA_TABLE, calibration_curve
 
+    features, errors, rows = [], [], []
     with tempfile.TemporaryDirectory(prefix="touchability-uncertainty-") as root:
-        scenes = collect(held_out_scenes(CHECKING_SEEDS, Path(root)))
-    features, errors = pixel_errors(scenes)
+        for dataset in held_out_scenes(CHECKING_SEEDS, Path(root)):   # one scene's arrays in memory at a time
+            scenes = collect([dataset])
+            f, e = pixel_errors(scenes)
+            features, errors, rows = features + f, errors + e, rows + rock_rows(scenes)
     sigmas = np.concatenate([SIGMA_TABLE[f] for f in features])
-    rows = evaluated(rock_rows(scenes))
+    rows = evaluated(rows)
     checked = [r for r in rows if in_reach(r)]
     figures = {q: coverage(checked, q) for q in QUANTITIES}
     system = TouchabilitySystem.default()
