@@ -17,7 +17,9 @@ open problems: docs/notes/multiview.md.
 - The fused cloud: each view with its nearest neighbours (by camera centre) rectified from the two poses
   (cv2.stereoRectify) and matched by pipeline.reconstruction.stereo; the search range comes from SIFT
   matches of the rectified pair that lie on one row; plus the reference view's fused depth. The dense
-  matching is this SGBM on the CPU only; pycolmap's patch_match_stereo (CUDA) is not used.
+  matching is this SGBM on the CPU only; pycolmap's patch_match_stereo (CUDA) is not used. Each such pair's
+  depth map also goes on in `view_depths` (types.ViewDepth), for measurement's tests of each rock's hidden back
+  against the other views (pipeline/segmentation/hidden_views.py).
 
 Import order matters: importing pycolmap before cv2 has crashed cv2.imwrite of PNGs, so cv2 comes first.
 """
@@ -36,7 +38,7 @@ import pycolmap
 from datasets import Dataset, Intrinsics, read_image
 from pipeline.reconstruction.cloud import points_from_disparity
 from pipeline.errors import PipelineError
-from pipeline.reconstruction.types import Reconstruction
+from pipeline.reconstruction.types import Reconstruction, ViewDepth
 from pipeline.reconstruction.rectify import match_features
 from pipeline.reconstruction.fusion import MIN_AGREEING, TOLERANCE, depth_in_reference, fuse_depths
 from pipeline.reconstruction.stereo import compute_disparity_detailed, disparity_from_depth
@@ -343,7 +345,9 @@ def neighbour_pairs(views: list[View]) -> list[tuple[int, int]]:
     return sorted(pairs)
 
 
-def _pair_points_world(pair: RectifiedPair, low: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+def _pair_points_world(pair: RectifiedPair, low: int, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A neighbour pair's measured points (N, 3) in the world frame, their colours (N, 3) uint8 and the pair's
+    depth map z (H, W) float32 metres in its rectified left frame, NaN where nothing was measured."""
     # Single scale up to 256 levels: a pair's range comes from its matches and is narrow; the coarse
     # half-resolution search would only add blur at the object's silhouette.
     result = compute_disparity_detailed(pair.left_image, pair.right_image, low, count, fill=False,
@@ -354,7 +358,7 @@ def _pair_points_world(pair: RectifiedPair, low: int, count: int) -> tuple[np.nd
     # Only pixels with a point: MIN_TEXTURE has already left a blank backdrop (a turntable set's black) unmatched.
     points_rect = points[valid].astype(np.float64)
     colors = pair.left_image[valid]
-    return _rect_to_world(pair, points_rect), colors
+    return _rect_to_world(pair, points_rect), colors, np.where(valid, points[..., 2], np.nan).astype(np.float32)
 
 
 def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Reconstruction:
@@ -412,7 +416,7 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
     pair, disparity, fused_notes = _reference_disparity(views, ref_index, say)
     notes += fused_notes
     # The fused cloud: every neighbour pair (only valid pixels) and the reference view's fused depth.
-    all_points, all_colors = [], []
+    all_points, all_colors, pair_depths = [], [], []
     pairs = neighbour_pairs(views)
     for number, (i, j) in enumerate(pairs):
         other = rectify_pair(views[i], views[j])
@@ -421,7 +425,8 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
             notes.append(f"pair {views[i].name}-{views[j].name} skipped: too few matches for a disparity range")
             continue
         say(f"{dataset.name}: dense stereo, pair {number + 1} of {len(pairs)}")
-        points_world, colors = _pair_points_world(other, *span)
+        points_world, colors, depth = _pair_points_world(other, *span)
+        pair_depths.append((other, depth))
         all_points.append(points_world)
         all_colors.append(colors)
     points_camera = points_from_disparity(disparity, pair.intrinsics, pair.baseline)
@@ -452,8 +457,18 @@ def reconstruct_multiview(dataset: Dataset, say: Callable[[str], None]) -> Recon
         baseline_m=pair.baseline, doffs=0.0, disparity=disparity, points_camera=points_camera,
         T_arm_from_camera=T_arm, approximate=False, notes=notes, left_from_dataset_H=pair.H_left,
         confidence=measured.astype(np.float32), measured=measured, cloud_points=fused_rect.astype(np.float32),
-        cloud_colors=colors,
-        T_world_from_camera=T_world_from_rect)
+        cloud_colors=colors, T_world_from_camera=T_world_from_rect,
+        view_depths=[_view_depth(other, depth, T_world_from_rect) for other, depth in pair_depths])
+
+
+def _view_depth(pair: RectifiedPair, depth: np.ndarray, T_world_from_rect: np.ndarray) -> ViewDepth:
+    """A neighbour pair's depth map as a ViewDepth: its rectified left camera placed relative to the
+    Reconstruction's `left` camera (T_world_from_rect: world <- that camera), for the free-space test."""
+    T_pair_from_world = np.eye(4)
+    T_pair_from_world[:3, :3] = pair.R1 @ pair.left.R  # p_rect = R1 (R p_world + t)
+    T_pair_from_world[:3, 3] = pair.R1 @ pair.left.t
+    return ViewDepth(f"{pair.left.name}-{pair.right.name}", pair.intrinsics.K, T_pair_from_world @ T_world_from_rect,
+                     depth, pair.baseline)
 
 
 def _rect_to_world(pair: RectifiedPair, points_rect: np.ndarray) -> np.ndarray:

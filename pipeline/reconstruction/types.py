@@ -20,6 +20,24 @@ def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 
 @dataclass
+class ViewDepth:
+    """One more view's measured depth map (multi-view sets): what the measurement's free-space test against the
+    other views reads (pipeline/segmentation/hidden_views.py), as plain arrays, so measurement never calls back
+    into reconstruction."""
+
+    name: str
+    """The view (its image name) and its pair partner, e.g. "005.png-006.png"."""
+    K: np.ndarray
+    """3x3 pinhole intrinsics (px) of `depth`'s pixels (the pair's rectified left camera)."""
+    T_view_from_camera: np.ndarray
+    """4x4: the Reconstruction's `left` camera frame -> this view's (rectified) camera frame, metres."""
+    depth: np.ndarray
+    """float32 (H, W) depth z (metres) along this view's optical axis, NaN where the pair measured nothing."""
+    baseline_m: float
+    """The baseline of the pair that measured it (its depth resolution: sigma_z = z^2 sigma_d / (f B))."""
+
+
+@dataclass
 class Reconstruction:
     """A reconstructed scene, in the frame of `left` (the reference image the disparity belongs to)."""
 
@@ -54,6 +72,9 @@ class Reconstruction:
     """(N, 3) uint8 RGB of `cloud_points`."""
     T_world_from_camera: np.ndarray | None = None
     """4x4 (multi-view): the model's world frame <- the `left` camera frame (metric after SfM scaling)."""
+    view_depths: list[ViewDepth] | None = None
+    """Multi-view: the measured depth of each neighbour pair's left view (not the reference view's own pairs);
+    None for a stereo pair. Measurement's free-space test against the other views reads them."""
 
     def to_left_pixels(self, uv: np.ndarray) -> np.ndarray:
         """Dataset left-image pixels (N, 2) -> pixels of `left` (the identity unless we rectified)."""
