@@ -32,6 +32,7 @@ from pipeline.reconstruction.types import Reconstruction, transform_points
 from pipeline.measurement.science import assign_science
 from pipeline.segmentation.segment import Segmentation
 from pipeline.segmentation.footprint import CloudSize, cloud_size, pixel_size_at, seen_through_test
+from pipeline.segmentation.hidden_views import OtherViews
 
 
 @dataclass
@@ -155,6 +156,8 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
     camera_arm = rec.T_arm_from_camera[:3, 3] if has_arm else None
     reach_cm = 100 * rec.dataset.arm.reach_m if (has_arm and rec.dataset.arm is not None) else None
     seen_through = seen_through_test(rec.points_camera, rec.T_arm_from_camera, rec.intrinsics) if has_arm else None
+    # A multi-view set: the other views' depth maps bound and extend each rock's hidden back (hidden_views.py).
+    others = OtherViews(rec.view_depths, rec.T_arm_from_camera) if has_arm and rec.view_depths else None
     cylinder = _cylinder_on_the_ground(segmentation) if has_arm else None
 
     targets = TargetList(left_only=segmentation.left_only)
@@ -172,8 +175,11 @@ def measure_targets(rec: Reconstruction, segmentation: Segmentation, default_sv:
                 target_notes.append(f"five-point: no reliable match for {', '.join(failed)}")
         started = time.perf_counter()
         pixel_size = pixel_size_at(rec.points_camera[..., 2][rock.mask], rec.intrinsics.fx)
+        seen = None if others is None else others.hidden_points(
+            rock.mask, rock.points_arm, segmentation.ground, rec.points_camera[..., 2], rec.intrinsics)
         cloud = cloud_size(rock.points_arm, segmentation.ground, camera_arm_m=camera_arm, pixel_size_m=pixel_size,
-                           seen_through=seen_through, measured=rock.measured)
+                           seen_through=seen_through, measured=rock.measured,
+                           views_free=None if others is None else others.free_count, views_seen=seen)
         seconds_cloud = time.perf_counter() - started
         if has_arm:
             centroid = cloud.centroid_arm_m

@@ -102,7 +102,7 @@ def _mirror_about_ridge(ab: np.ndarray, view: np.ndarray, h: np.ndarray, slices:
 
 
 def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h: float, view: np.ndarray,
-                 slices: int = 16, min_points: int = 5) -> np.ndarray:
+                 slices: int = 16, min_points: int = 5, carve=None) -> np.ndarray:
     """The foot of the hidden back flank: one point (2,) in the local ground plane's coordinates per slice along
     the viewing direction; (K, 2), empty (0, 2) when nothing can be said.
 
@@ -116,11 +116,13 @@ def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h:
     beyond T) or meets the ground, whichever comes first, and never beyond the point where the grazing ray meets
     the ground (the camera sees the ground there). A running median over three slices of that run keeps one
     slice's noise out of the rectangle, which takes the farthest slice. Exact for a sphere, buried or not; short
-    for a dome flatter than a sphere, whose top is curved less than its flank (docs/notes/sizing.md).
+    for a dome flatter than a sphere, whose top is curved less than its flank (docs/notes/sizing.md). `carve`
+    (multi-view sets): (feet (K, 2) of T as (s, t), runs (K,), view, across, heights of T (K,)) -> runs (K,),
+    shortened where other views see free space (`hidden_views.carve_runs`); None: the runs as completed.
     """
     s, t, across, index = _slices_along_view(ab, view, slices)
     camera_s, camera_t = float(camera_ab @ view), float(camera_ab @ across)
-    feet, runs = [], []
+    feet, runs, heights_t = [], [], []
     for k in range(index.max() + 1):
         members = np.flatnonzero(index == k)
         if len(members) < min_points:
@@ -141,11 +143,38 @@ def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h:
         run = min(max(run, 0.0), h_t / math.tan(theta))
         feet.append((s_t, t[last]))
         runs.append(run)
+        heights_t.append(h_t)
     if not feet:
         return np.zeros((0, 2))
     runs = _running_median3(np.asarray(runs))
     feet = np.asarray(feet)
+    if carve is not None:
+        runs = carve(feet, runs, view, across, np.asarray(heights_t))
     return (feet[:, 0] + runs)[:, None] * view + feet[:, 1][:, None] * across
+
+
+def _back_feet(ab, h, camera_ab, camera_h, view, plane, views_free, views_seen) -> np.ndarray:
+    """`_hidden_back`'s feet (K, 2), carved by `views_free` and moved out to `views_seen` when they are given
+    (multi-view sets, hidden_views.py). plane: (origin (3,), frame (2, 3), normal (3,)) of the local ground, so
+    ground coordinates and heights can be lifted back to the points' frame for the other views' tests."""
+    if views_free is None and views_seen is None:
+        return _hidden_back(ab, h, camera_ab, camera_h, view)
+    from pipeline.segmentation.hidden_views import carve_runs, extend_feet
+
+    origin, frame, normal = plane
+
+    def lift(ground_ab, heights):
+        return origin + ground_ab @ frame + np.multiply.outer(heights, normal)
+
+    carve = None
+    if views_free is not None:
+        def carve(feet, runs, along, across, heights_t):
+            return carve_runs(feet, runs, along, across, lift, views_free, heights_t)
+    feet = _hidden_back(ab, h, camera_ab, camera_h, view, carve=carve)
+    if views_seen is not None and len(views_seen) and len(feet):
+        seen_ab = (np.asarray(views_seen, dtype=np.float64).reshape(-1, 3) - origin) @ frame.T
+        feet = extend_feet(feet, view, seen_ab, ab)
+    return feet
 
 
 def pixel_size_at(depths: np.ndarray, fx: float) -> float:
@@ -180,7 +209,8 @@ def seen_through_test(points_camera: np.ndarray, T_arm_from_camera: np.ndarray, 
 
 
 def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_hidden: bool = True,
-               pixel_size_m: float = 0.0, seen_through=None, measured=None) -> CloudSize:
+               pixel_size_m: float = 0.0, seen_through=None, measured=None, views_free=None,
+               views_seen=None) -> CloudSize:
     """Size one rock from its points: footprint rectangle on the local ground, height, volume centroid.
 
     The hidden side is completed as the module docstring describes; its choices and figures are in
@@ -208,6 +238,13 @@ def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_h
     measured : array_like of bool, shape (N,), optional
         True for the points whose disparity was measured, False for the filled ones. The outline then uses only
         the measured points, when there are at least 20 and at least 30 % of the finite points; else all.
+    views_free : callable, optional
+        Multi-view sets: `hidden_views.OtherViews.free_count`, (M, 3) points -> (M,) how many other views see
+        past each. The completed back's feet are carved where they see free space (`hidden_views.carve_runs`).
+    views_seen : array_like, shape (M, 3), optional
+        Multi-view sets: the rock's hidden side as other views measured it (`OtherViews.hidden_points`), same
+        frame; the feet move out to it (`hidden_views.extend_feet`). None of the two (a stereo pair): the back
+        as completed from the reference view alone.
 
     Returns
     -------
@@ -255,7 +292,8 @@ def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_h
         view = ab[use].mean(axis=0) - camera_ab
         if np.linalg.norm(view) > 1e-9:
             view = view / np.linalg.norm(view)
-            outline_points = np.r_[outline_points, _hidden_back(ab[use], h[use], camera_ab, camera_h, view)]
+            outline_points = np.r_[outline_points, _back_feet(ab[use], h[use], camera_ab, camera_h, view,
+                                                              (origin, frame, normal), views_free, views_seen)]
             hidden_ab, hidden_h = _mirror_about_ridge(ab, view, h)
             if seen_through is not None and len(hidden_ab):
                 # Free-space carving: a completed point the camera sees past (its view ray passes the point at
