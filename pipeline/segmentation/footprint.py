@@ -31,7 +31,9 @@ for it):
    inside the footprint take the nearest cell's height, and the solid between the ground and that surface is
    integrated (horizontal centroid weighted by column height, vertical centroid = sum(h^2/2) / sum(h)).
 
-Without a camera position (`camera_arm_m=None`) nothing is completed.
+On a multi-view set the other views' depth maps also carve the back's feet and move them out to the hidden
+side those views saw (`views_free`, `views_seen`; hidden_views.py). Without a camera position
+(`camera_arm_m=None`) nothing is completed.
 """
 from __future__ import annotations
 
@@ -164,11 +166,13 @@ def _back_feet(ab, h, camera_ab, camera_h, view, plane, views_free, views_seen) 
     origin, frame, normal = plane
 
     def lift(ground_ab, heights):
+        """(M, 2) ground coordinates and (M,) heights -> (M, 3) points in the points' frame."""
         return origin + ground_ab @ frame + np.multiply.outer(heights, normal)
 
     carve = None
     if views_free is not None:
         def carve(feet, runs, along, across, heights_t):
+            """`_hidden_back`'s carve hook: hidden_views.carve_runs with this rock's plane and views."""
             return carve_runs(feet, runs, along, across, lift, views_free, heights_t)
     feet = _hidden_back(ab, h, camera_ab, camera_h, view, carve=carve)
     if views_seen is not None and len(views_seen) and len(feet):
@@ -238,13 +242,9 @@ def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_h
     measured : array_like of bool, shape (N,), optional
         True for the points whose disparity was measured, False for the filled ones. The outline then uses only
         the measured points, when there are at least 20 and at least 30 % of the finite points; else all.
-    views_free : callable, optional
-        Multi-view sets: `hidden_views.OtherViews.free_count`, (M, 3) points -> (M,) how many other views see
-        past each. The completed back's feet are carved where they see free space (`hidden_views.carve_runs`).
-    views_seen : array_like, shape (M, 3), optional
-        Multi-view sets: the rock's hidden side as other views measured it (`OtherViews.hidden_points`), same
-        frame; the feet move out to it (`hidden_views.extend_feet`). None of the two (a stereo pair): the back
-        as completed from the reference view alone.
+    views_free, views_seen : callable and array_like (M, 3), optional
+        Multi-view sets (hidden_views.py): `OtherViews.free_count` and `OtherViews.hidden_points` (same frame);
+        the back's feet are carved and moved out by them. None (a stereo pair): the reference's completion only.
 
     Returns
     -------

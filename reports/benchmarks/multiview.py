@@ -13,7 +13,8 @@ each route from the images (OpenCV and pycolmap on 2 threads or fewer; the 1-min
 read the wall clock by). SfM runs twice per set: `sfm_repeat_identical` says whether the two gave the same
 poses and measurements.
 
-The seeds are CHECKING_SEEDS, never used for tuning; the fusion's settings were chosen on TUNING_SEEDS
+The seeds are CHECKING_SEEDS, never used for tuning; the fusion's settings (401, 403) and the hidden back's
+constants (pipeline/segmentation/hidden_views.py; 401, 403, 405, 407) were chosen on TUNING_SEEDS
 (docs/notes/multiview.md). Measures the reconstruction stage of the flow (images -> reconstruction ->
 segmentation -> measurement -> TIndex -> reports) for multi-view sets. Figures: docs/results.md.
 """
@@ -27,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-TUNING_SEEDS = (401, 403)
+TUNING_SEEDS = (401, 403, 405, 407)
 CHECKING_SEEDS = (402, 404, 406)
 VIEWS = 13
 
