@@ -217,47 +217,27 @@ def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_h
                views_seen=None) -> CloudSize:
     """Size one rock from its points: footprint rectangle on the local ground, height, volume centroid.
 
-    The hidden side is completed as the module docstring describes; its choices and figures are in
-    docs/notes/sizing.md.
+    The hidden side is completed as the module docstring says (choices and figures: docs/notes/sizing.md).
 
-    Parameters
-    ----------
-    points_arm : array_like, shape (N, 3)
-        The rock's points in the ground model's frame (the arm frame, +Z up; the left-camera frame when the
-        dataset has no [arm]), metres. Rows with a non-finite coordinate are dropped.
-    ground : GroundModel
-        The segmentation's ground. Heights are taken above it; the footprint is drawn on its tangent plane under
-        the points' median.
-    camera_arm_m : array_like, shape (3,), optional
-        The left camera's centre in the same frame: it tells which side of the rock is hidden. None: nothing is
-        completed.
-    complete_hidden : bool, optional
-        False: size the visible points alone (the footprint is then short along the view).
-    pixel_size_m : float, optional
-        One pixel's footprint at the rock's range, metres (z / f, `pixel_size_at`), added to both sides of the
-        rectangle. 0: none.
-    seen_through : callable, optional
-        A free-space test (`seen_through_test`): (M, 3) points in the same frame -> (M,) bool, True where the
-        camera sees past the point. It carves the side completed for the centroid. None: no carving.
-    measured : array_like of bool, shape (N,), optional
-        True for the points whose disparity was measured, False for the filled ones. The outline then uses only
-        the measured points, when there are at least 20 and at least 30 % of the finite points; else all.
-    views_free, views_seen : callable and array_like (M, 3), optional
-        Multi-view sets (hidden_views.py): `OtherViews.free_count` and `OtherViews.hidden_points` (same frame);
-        the back's feet are carved and moved out by them. None (a stereo pair): the reference's completion only.
+    points_arm: (N, 3) metres in the ground model's frame (the arm frame, +Z up; the left-camera frame without
+    [arm]); rows with a non-finite coordinate are dropped. ground: the segmentation's GroundModel; heights are
+    taken above it, the footprint drawn on its tangent plane under the points' median.
+    camera_arm_m: (3,) the left camera's centre in that frame (which side is hidden); None: nothing completed.
+    complete_hidden: False sizes the visible points alone (short along the view).
+    pixel_size_m: one pixel's footprint at the rock's range (z / f, `pixel_size_at`), added to both sides of
+    the rectangle; 0: none.
+    seen_through: a free-space test (`seen_through_test`): (M, 3) points -> (M,) bool, True where the camera
+    sees past the point; it carves the side completed for the centroid. None: no carving.
+    measured: (N,) bool, True where the disparity was measured (not filled); the outline then uses only those,
+    when there are >= 20 and >= 30 % of the finite points.
+    views_free, views_seen: multi-view sets (hidden_views.py): `OtherViews.free_count` and
+    `OtherViews.hidden_points` (M, 3), same frame; the back's feet are carved and moved out by them. None (a
+    stereo pair): the reference's completion only.
 
-    Returns
-    -------
-    CloudSize
-        length_m >= width_m, footprint_area_m2 (metres, m^2), height_m (99th percentile above the local ground),
-        centroid_arm_m (3,), the volume centroid of the exposed part, rectangle_arm_m (4, 3), the rectangle's
-        corners on the local ground, all in the frame of `points_arm`; completed, True when the hidden side was
-        completed.
-
-    Raises
-    ------
-    ValueError
-        Fewer than 3 finite points.
+    Returns a CloudSize: length_m >= width_m, footprint_area_m2, height_m (99th percentile above the local
+    ground), centroid_arm_m (3,) (the exposed part's volume centroid), rectangle_arm_m (4, 3) (corners on the
+    local ground), all in the frame of `points_arm`; completed (True when the hidden side was completed).
+    Raises ValueError for fewer than 3 finite points.
     """
     import cv2
     from scipy.ndimage import binary_fill_holes, distance_transform_edt
