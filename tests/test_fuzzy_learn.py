@@ -65,6 +65,15 @@ def test_noisy_labels_and_ranks_only_recover_most_consequents(shipped):
     assert ident.min() > 0.1 and np.median(ident) > 3    # every cell moves some of these samples
 
 
+def test_the_issues_noisy_label_target_on_the_benchs_ten_draws(shipped):
+    # issue 26: with 5-point (sd) label noise, >= 85 % of the 72 consequents right, read as the mean over the
+    # bench's 10 noise draws (seeds 100-109; the estimator was chosen on seeds 200-219: fuzzy-design.md 10)
+    fis, x, y, problem, truth = shipped
+    right = [np.mean(learn(problem, Loss("tindex", y + np.random.default_rng(100 + k).normal(0, 5, len(y))))
+                     == truth) for k in range(10)]
+    assert np.mean(right) >= 0.85
+
+
 def test_the_posterior_mode_gets_more_cells_right_than_least_squares_and_keeps_the_order(shipped):
     fis, x, y, problem, truth = shipped
     clean = posterior_marginals(problem, Loss("tindex", y), truth, draws=20)
