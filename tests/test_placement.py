@@ -250,3 +250,59 @@ def test_the_batched_plain_fits_equal_the_one_by_one_fit():
         assert patch.roughness_rms_mm == pytest.approx(single.roughness_rms_mm, abs=1e-6)
         assert patch.roughness_max_mm == pytest.approx(single.roughness_max_mm, abs=1e-6)
         assert patch.coverage == single.coverage and patch.points == single.points
+        assert patch.normal_sigma_deg == pytest.approx(single.normal_sigma_deg, rel=1e-6)
+
+
+def _tilted(degrees):
+    angle = math.radians(degrees)
+    return np.array([0.0, math.sin(angle), math.cos(angle)])
+
+
+def test_pooling_weights_the_well_determined_neighbours_and_ignores_the_others():
+    from pipeline.measurement.contact import Patch, pooled_patch
+
+    rng = np.random.default_rng(10)
+    x, y = _grid((-0.1, 0.1), (1.1, 1.3), 0.003)
+    top = _noisy(np.stack([x, y, np.full_like(x, -0.6)], 1), rng)   # a level top, 1 mm noise
+
+    def patch(centre, tilt, sigma, coverage=1.0):
+        return Patch(centre=np.array(centre), normal=_tilted(tilt), tilt_deg=tilt, roughness_rms_mm=1.0,
+                     roughness_max_mm=3.0, coverage=coverage, points=60, depth_m=0.0, normal_sigma_deg=sigma)
+
+    # the ranked best: 6 deg off from few noisy points; two well-determined level neighbours 1 cm away; a
+    # steep candidate beyond the contact radius and an uncovered one beside it: neither may count
+    best = patch([0.0, 1.2, -0.6], 6.0, 3.0)
+    neighbours = [patch([0.01, 1.2, -0.6], 0.0, 0.5), patch([-0.01, 1.2, -0.6], 0.0, 0.5)]
+    ignored = [patch([0.05, 1.2, -0.6], 19.0, 0.2), patch([0.0, 1.21, -0.6], 19.0, 0.2, coverage=0.3)]
+    pooled = pooled_patch(best, [best, *neighbours, *ignored], top, UP, INSTRUMENT)
+    assert pooled.tilt_deg < 0.2   # the weights 1 / sigma^2: 6 deg x (1/9) / (8 + 1/9)
+    assert np.linalg.norm(pooled.centre - best.centre) < 1e-3
+    assert 0.7 < pooled.roughness_rms_mm < 1.3 and pooled.coverage > 0.95   # the points there, refitted
+    alone = pooled_patch(best, [best, *ignored], top, UP, INSTRUMENT)
+    assert alone is best
+
+
+def test_pooling_leaves_a_flat_box_top_and_steadies_a_sparse_noisy_slab():
+    rng = np.random.default_rng(11)
+    box = _box(rng)
+    candidates = candidate_patches(box, UP, INSTRUMENT)
+    ranked, pooled = best_patch(candidates, INSTRUMENT), best_patch(candidates, INSTRUMENT, points_arm=box,
+                                                                    vertical=UP)
+    assert pooled.tilt_deg < 1.0 and ranked.tilt_deg < 1.0
+    assert pooled.roughness_rms_mm == pytest.approx(ranked.roughness_rms_mm, abs=0.1)
+    assert pooled.centre[2] == pytest.approx(GROUND_Z + 0.15, abs=0.002)
+    # a far rock's flat top tilted 10 deg: ~60 points per disc (6 mm apart), 4 mm noise; over 12 draws the
+    # pooled normal is nearer the true one than the ranked best's (the least-tilt choice favours a candidate
+    # whose noise leans it towards the vertical). On a level top the two are alike (mean 1.8 / 1.9 deg).
+    angle = math.radians(10.0)
+    true = np.array([0.0, -math.sin(angle), math.cos(angle)])
+    ranked_error, pooled_error = [], []
+    for seed in range(12):
+        draw = np.random.default_rng(100 + seed)
+        s, t = _grid((-0.08, 0.08), (-0.08, 0.08), 0.006)
+        top = _noisy(np.stack([s, 1.2 + t * math.cos(angle), -0.6 + t * math.sin(angle)], 1), draw, sigma=0.004)
+        candidates = candidate_patches(top, UP, INSTRUMENT)
+        for errors, patch in ((ranked_error, best_patch(candidates, INSTRUMENT)),
+                              (pooled_error, best_patch(candidates, INSTRUMENT, points_arm=top, vertical=UP))):
+            errors.append(math.degrees(math.acos(min(1.0, float(patch.normal @ true)))))
+    assert np.mean(pooled_error) < 0.8 * np.mean(ranked_error)   # 3.8 against 5.5 deg

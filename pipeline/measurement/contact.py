@@ -16,6 +16,8 @@ best by that fit then take the points within the disc on that plane (and within 
 - coverage: the share of the disc (cells of a quarter radius in the plane) that holds a point.
 The best patch is covered (coverage >= `min_coverage`), then, first, within both limits (tilt, RMS roughness),
 then by the least of tilt / max_tilt + roughness / max_roughness + depth below the rock's top / diameter.
+Given the rock's points, `best_patch` then pools that patch with its overlapping covered neighbours within
+the limits (`pooled_patch`: normals and centres averaged with weights 1 / the plane fit's normal variance).
 """
 from __future__ import annotations
 
@@ -53,6 +55,8 @@ class Patch:
     points: int
     depth_m: float
     """How far the centre lies below the rock's highest point, along the local vertical."""
+    normal_sigma_deg: float = 0.0
+    """The normal's standard error from its own points' least-squares plane (`normal_sigma_deg`)."""
 
     def within(self, instrument: Instrument) -> bool:
         """Tilt and RMS roughness within the instrument's limits."""
@@ -95,6 +99,17 @@ def plane_basis(normal) -> tuple[np.ndarray, np.ndarray]:
     e1 = (a[0] / length, a[1] / length, a[2] / length)
     e2 = (n1 * e1[2] - n2 * e1[1], n2 * e1[0] - n0 * e1[2], n0 * e1[1] - n1 * e1[0])
     return np.array(e1), np.array(e2)
+
+
+def normal_sigma_deg(variances, count: int) -> float:
+    """The standard error (degrees) of a least-squares plane's normal from `count` points whose covariance
+    has the eigenvalues `variances` (ascending, m^2: residual, then the two in-plane spreads).
+
+    The plane-fit covariance: each in-plane direction's slope has variance residual / (N spread), so the
+    normal's angle sd is sqrt(residual / N (1 / spread1 + 1 / spread2)). It weights candidates against each
+    other (`pooled_patch`); correlated stereo noise makes it too small in absolute terms."""
+    residual, spread1, spread2 = (max(float(v), 0.0) for v in variances)
+    return math.degrees(math.sqrt(residual / max(count, 1) * (1.0 / max(spread1, 1e-12) + 1.0 / max(spread2, 1e-12))))
 
 
 _DISC = (np.arange(-4, 4) + 0.5) ** 2
@@ -190,7 +205,8 @@ def _plain_patches(points: np.ndarray, members: list[np.ndarray], vertical: np.n
     return [Patch(centre=centres[k], normal=normals[k], tilt_deg=float(tilts[k]),
                   roughness_rms_mm=float(1e3 * np.sqrt(max(values[k, 0], 0.0))),
                   roughness_max_mm=float(1e3 * largest[k]), coverage=float(coverage[k]), points=int(counts[k]),
-                  depth_m=top - float(centres[k] @ vertical)) for k in range(len(members))]
+                  depth_m=top - float(centres[k] @ vertical), normal_sigma_deg=normal_sigma_deg(values[k], counts[k]))
+            for k in range(len(members))]
 
 
 def _patch(patch_points: np.ndarray, vertical: np.ndarray, radius: float, top: float,
@@ -203,7 +219,8 @@ def _patch(patch_points: np.ndarray, vertical: np.ndarray, radius: float, top: f
         roughness_rms_mm=float(1e3 * np.sqrt(np.mean(residuals**2))),
         roughness_max_mm=float(1e3 * np.abs(residuals).max()),
         coverage=_coverage(patch_points - centre, normal, radius), points=len(patch_points),
-        depth_m=top - float(centre @ vertical))
+        depth_m=top - float(centre @ vertical),
+        normal_sigma_deg=normal_sigma_deg(np.linalg.eigvalsh(np.cov(patch_points.T, bias=True)), len(patch_points)))
 
 
 def _rank(patch: Patch, instrument: Instrument, min_coverage: float) -> tuple:
@@ -216,8 +233,53 @@ def patch_score(patch: Patch, instrument: Instrument) -> float:
             + patch.depth_m / instrument.contact_diameter_m)
 
 
-def best_patch(patches: list[Patch], instrument: Instrument, min_coverage: float = MIN_COVERAGE) -> Patch | None:
-    """The best covered patch (module docstring); None when no patch covers min_coverage of the disc."""
+def best_patch(patches: list[Patch], instrument: Instrument, min_coverage: float = MIN_COVERAGE,
+               points_arm: np.ndarray | None = None, vertical: np.ndarray | None = None) -> Patch | None:
+    """The best covered patch (module docstring); None when no patch covers min_coverage of the disc.
+
+    Given the rock's points (N, 3) and the local vertical (3,) the candidates came from, the best one is
+    pooled with its overlapping neighbours (`pooled_patch`); without them it is returned as ranked."""
     if not any(p.coverage >= min_coverage for p in patches):
         return None
-    return min(patches, key=lambda p: _rank(p, instrument, min_coverage))
+    best = min(patches, key=lambda p: _rank(p, instrument, min_coverage))
+    if points_arm is None or vertical is None:
+        return best
+    return pooled_patch(best, patches, points_arm, vertical, instrument, min_coverage)
+
+
+def pooled_patch(best: Patch, patches: list[Patch], points_arm: np.ndarray, vertical: np.ndarray,
+                 instrument: Instrument, min_coverage: float = MIN_COVERAGE) -> Patch:
+    """The chosen patch `best` with the normal of its neighbourhood: a Patch (same units as `best`).
+
+    Why: on a far rock a 4.5 cm disc holds 40-130 points with correlated stereo noise, so one candidate's
+    normal is off by several degrees; the overlapping candidates (covered, within both limits, centres within
+    the contact radius of the chosen one's) see more of the same surface. Their normals are averaged with
+    weights 1 / normal_sigma_deg^2 and their centres likewise: on a smooth (locally quadratic) top the mean
+    normal belongs at the mean centre, so the patch moves there (keeping the chosen centre with the mean
+    normal was biased on the tuning half). Roughness, coverage and points are those of the rock's points in
+    the disc at that centre on that plane (within SLAB_M), refitted as in `_patch`: the roughness is about
+    their own plane, so the averaged normal's offset from it adds none. Returns `best` unchanged when it
+    has no such neighbour or the new disc holds fewer than 6 points. Figures: docs/notes/placement.md."""
+    radius = instrument.contact_diameter_m / 2.0
+    group = [p for p in patches if p is best or (p.coverage >= min_coverage and p.within(instrument)
+                                                 and np.linalg.norm(p.centre - best.centre) <= radius)]
+    if len(group) < 2:
+        return best
+    weights = np.array([1.0 / max(p.normal_sigma_deg, 1e-6) ** 2 for p in group])
+    normal = weights @ np.array([p.normal for p in group])
+    normal /= np.linalg.norm(normal)
+    centre = weights @ np.array([p.centre for p in group]) / weights.sum()
+    points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
+    offsets = points[np.isfinite(points).all(axis=1)] - centre
+    height = offsets @ normal
+    inside = (np.abs(height) <= SLAB_M) & (np.einsum("ij,ij->i", offsets, offsets) - height**2 <= radius * radius)
+    if inside.sum() < 6:
+        return best
+    vertical = np.asarray(vertical, dtype=np.float64) / np.linalg.norm(vertical)
+    local = _patch(offsets[inside] + centre, vertical, radius, 0.0)
+    return Patch(centre=centre, normal=normal,
+                 tilt_deg=float(np.degrees(np.arccos(np.clip(normal @ vertical, -1.0, 1.0)))),
+                 roughness_rms_mm=local.roughness_rms_mm, roughness_max_mm=local.roughness_max_mm,
+                 coverage=local.coverage, points=local.points,
+                 depth_m=best.depth_m + float((best.centre - centre) @ vertical),
+                 normal_sigma_deg=float(1.0 / math.sqrt(weights.sum())))

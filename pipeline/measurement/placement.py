@@ -86,7 +86,8 @@ def place(points_arm: np.ndarray, vertical: np.ndarray, model: ArmModel, instrum
     """The placement check of one rock's points (N, 3) arm frame with the local vertical (3,).
 
     scene: a SceneCloud or a function returning one (built only when a target gets as far as clearance)."""
-    patch = best_patch(candidate_patches(points_arm, vertical, instrument), instrument)
+    patch = best_patch(candidate_patches(points_arm, vertical, instrument), instrument, points_arm=points_arm,
+                       vertical=vertical)
     if patch is None:
         return Placement(False, "no patch")
     if patch.tilt_deg > instrument.max_tilt_deg:

@@ -157,7 +157,7 @@ def _scene_rows(dataset, spec, half: str) -> tuple[list[dict], dict]:
         truth = rocks[matches[index]]
         for coverage in COVERAGES:
             patch = best_patch(candidate_patches(rock.points_arm, vertical, instrument, min_coverage=coverage),
-                               instrument, min_coverage=coverage)
+                               instrument, min_coverage=coverage, points_arm=rock.points_arm, vertical=vertical)
             if patch is None:
                 rows.append({"half": half, "scene": spec.name, "coverage": coverage, "patch": False})
                 continue
