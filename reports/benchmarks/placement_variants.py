@@ -2,8 +2,9 @@
 
 `python -m reports.benchmarks.placement_variants` prints, per variant, the normal error against the true patch
 (median, 90th percentile, degrees) and the patch search's time per target (best of 3; median, 90th percentile)
-with the 1-minute load average. Variants: the shipped search (`candidate_patches` defaults), 48 candidate cells,
-and the rock's points thinned to one per 2 mm voxel first. Not a bench topic: it only recorded a choice.
+with the 1-minute load average. Variants: the shipped search (`candidate_patches` defaults, the chosen patch
+pooled with its neighbours), the same unpooled (as before 2026-12-24), 48 candidate cells, and the rock's points
+thinned to one per 2 mm voxel first. Not a bench topic: it only recorded a choice.
 """
 from __future__ import annotations
 
@@ -30,9 +31,12 @@ def main() -> None:
 
     cv2.setNumThreads(1)
     variants = {
-        "shipped": lambda p, v, i: best_patch(candidate_patches(p, v, i), i),
-        "candidates48": lambda p, v, i: best_patch(candidate_patches(p, v, i, max_candidates=48), i),
-        "voxel2mm": lambda p, v, i: best_patch(candidate_patches(thin_to_voxels(p, 0.002), v, i), i),
+        "shipped": lambda p, v, i: best_patch(candidate_patches(p, v, i), i, points_arm=p, vertical=v),
+        "unpooled": lambda p, v, i: best_patch(candidate_patches(p, v, i), i),
+        "candidates48": lambda p, v, i: best_patch(candidate_patches(p, v, i, max_candidates=48), i, points_arm=p,
+                                                   vertical=v),
+        "voxel2mm": lambda p, v, i: best_patch(candidate_patches(thin_to_voxels(p, 0.002), v, i), i,
+                                               points_arm=thin_to_voxels(p, 0.002), vertical=v),
     }
     errors = {k: [] for k in variants}
     seconds = {k: [] for k in variants}
