@@ -85,6 +85,20 @@ def test_wider_model_gives_wider_intervals():
     assert np.ptp(interval(wide.size_cloud_cm2)) > 2 * np.ptp(interval(narrow.size_cloud_cm2))
 
 
+def test_the_five_point_interval_widens_by_its_disagreement_with_the_point_cloud_size():
+    """The two methods measure one footprint: where they disagree (here the cloud says twice the five-point's
+    300 cm^2) the five-point size's log interval grows by about that log ratio; with the weight at 0 it does not."""
+    from dataclasses import replace
+
+    agree, disagree = _inputs(), replace(_inputs(), length_cm=40.0)     # five-point 20 x 15 cm in both
+    log_width = lambda inputs, model=UncertaintyModel(): np.ptp(np.log(interval(
+        rock_draws(inputs, rock_rng("s", 1), model=model).size_five_point_cm2)))
+    spread = 2 * 1.6449 * np.log(2.0)                                   # the 90 % width of N(0, log 2)
+    assert log_width(disagree) > log_width(agree) + 0.8 * spread
+    off = UncertaintyModel(disagreement=0.0)    # without the term the larger cloud footprint (F) narrows it
+    assert log_width(disagree, off) <= log_width(agree, off)
+
+
 def test_residuals_scale_with_the_rigs_resolution():
     """The residuals are in the rig's own units: a coarser depth resolution (sigma_z) widens the centroid's
     interval (where the ground's spread is unknown, sigma_z stands for it), and a rock covering fewer pixels

@@ -23,8 +23,9 @@ What one draw moves (all Gaussian, all from one seeded generator per rock):
    the local ground, so it moves where that ground is poorly modelled.
 The height scales with the depth and has its own residual N(0, height_ground * g) cm, drawn last.
 The five-point size has its own: each of its five matches' disparity by N(0, its pixel's sigma_d), its four
-extreme pixels by N(0, boundary_px) along their axis, and its own residual factor
-exp(N(0, five_point_log_sd / sqrt(F))).
+extreme pixels by N(0, boundary_px) along their axis, and its own residual factor exp(N(0, s)), s the root
+of the sum of squares of five_point_log_sd / sqrt(F) and |log(five-point size / point-cloud size)|: the two
+methods measure one footprint, and their disagreement is a per-rock estimate of the cruder one's error.
 Every constant's provenance is in `UncertaintyModel`; N draws cost microseconds per rock (no re-sizing).
 """
 from __future__ import annotations
@@ -51,8 +52,11 @@ class UncertaintyModel:
     boundary_px: float = 1.0
     size_log_sd: float = 6.7
     """sd of log size for a footprint of one pixel (it is divided by the root of the footprint in pixels)."""
-    five_point_log_sd: float = 11.8
-    """The same for the five-point size."""
+    five_point_log_sd: float = 4.8
+    """The same for the five-point size (beside its disagreement with the point-cloud size: `disagreement`)."""
+    disagreement: float = 1.0
+    """Weight of |log(five-point size / point-cloud size)| in the five-point size's log sd; 1 (not fitted): the
+    disagreement of two measurements of one footprint taken as one sd of the cruder one."""
     along_ground: float = 3.0
     """Centroid residual along the camera's horizontal ray, in units of the local ground's spread."""
     across_ground: float = 1.4
@@ -220,12 +224,23 @@ def _five_point_draws(inputs: RockInputs, rng: np.random.Generator, n: int, mode
     shift = rng.standard_normal((n, 4)) * model.boundary_px
     uv[:, :2, 1] += shift[:, :2]   # P1, P2: the top and bottom pixels move vertically
     uv[:, 2:, 0] += shift[:, 2:]   # P3, P4: the left and right pixels move horizontally
-    fx, fy, cx, cy, baseline = inputs.five_camera
+    sizes = _five_point_sizes(inputs.five_camera, np.concatenate([inputs.five_disparities[None, :], disparities]),
+                              np.concatenate([inputs.five_points_px[None], uv]))
+    measured, cloud = sizes[0], inputs.length_cm * inputs.width_cm
+    disagreement = abs(np.log(measured / cloud)) if measured > 0 and cloud > 0 else 0.0
+    sd = np.hypot(model.five_point_log_sd / np.sqrt(inputs.footprint_px()), model.disagreement * disagreement)
+    return sizes[1:] * np.exp(rng.standard_normal(n) * sd)
+
+
+def _five_point_sizes(camera: tuple, disparities: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(M,) five-point sizes cm^2 (length P3-P4 x width P1-P2) from (M, 4) disparities (px, doffs added) and
+    (M, 4, 2) pixels, camera = (fx, fy, cx, cy, baseline_m)."""
+    fx, fy, cx, cy, baseline = camera
     z = fx * baseline / np.maximum(disparities, 1e-3)
     xyz = np.stack([(uv[..., 0] - cx) * z / fx, (uv[..., 1] - cy) * z / fy, z], axis=-1)
     length = 100 * np.linalg.norm(xyz[:, 3] - xyz[:, 2], axis=1)
     width = 100 * np.linalg.norm(xyz[:, 0] - xyz[:, 1], axis=1)
-    return length * width * np.exp(rng.standard_normal(n) * model.five_point_log_sd / np.sqrt(inputs.footprint_px()))
+    return length * width
 
 
 def tindex_draws(system, sizes: np.ndarray, distances: np.ndarray, orientations: np.ndarray, svs: np.ndarray,
