@@ -37,12 +37,14 @@ side those views saw (`views_free`, `views_seen`; hidden_views.py). Without a ca
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.segmentation.ground import GroundModel
+from pipeline.segmentation.hidden_views import carve_runs, extend_feet, pixels_of
 
 
 @dataclass
@@ -161,14 +163,8 @@ def _back_feet(ab, h, camera_ab, camera_h, view, plane, views_free, views_seen) 
     ground coordinates and heights can be lifted back to the points' frame for the other views' tests."""
     if views_free is None and views_seen is None:
         return _hidden_back(ab, h, camera_ab, camera_h, view)
-    from pipeline.segmentation.hidden_views import carve_runs, extend_feet
-
-    origin, frame, normal = plane
-
-    def lift(ground_ab, heights):
-        """(M, 2) ground coordinates and (M,) heights -> (M, 3) points in the points' frame."""
-        return origin + ground_ab @ frame + np.multiply.outer(heights, normal)
-
+    origin, frame, _ = plane
+    lift = functools.partial(lift_to_points, plane)
     carve = None
     if views_free is not None:
         def carve(feet, runs, along, across, heights_t):
@@ -188,6 +184,13 @@ def pixel_size_at(depths: np.ndarray, fx: float) -> float:
     return float(np.median(depths)) / fx if len(depths) else 0.0
 
 
+def lift_to_points(plane: tuple, ground_ab: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """(M, 2) local-ground coordinates and (M,) heights -> (M, 3) points; plane = (origin (3,), frame (2, 3),
+    normal (3,)) of the local ground, in the points' frame (metres)."""
+    origin, frame, normal = plane
+    return origin + ground_ab @ frame + np.multiply.outer(heights, normal)
+
+
 def seen_through_test(points_camera: np.ndarray, T_arm_from_camera: np.ndarray, intrinsics,
                       tolerance_m: float = 0.01):
     """A callable for `cloud_size(seen_through=...)`: for arm-frame points (N, 3), True where the left camera
@@ -200,11 +203,7 @@ def seen_through_test(points_camera: np.ndarray, T_arm_from_camera: np.ndarray, 
     def seen_through(points_arm: np.ndarray) -> np.ndarray:
         q = np.asarray(points_arm, dtype=np.float64) @ T_camera_from_arm[:3, :3].T + T_camera_from_arm[:3, 3]
         free = np.zeros(len(q), dtype=bool)
-        ahead = q[:, 2] > 1e-6
-        z = np.where(ahead, q[:, 2], 1.0)
-        u = np.rint(intrinsics.fx * q[:, 0] / z + intrinsics.cx).astype(np.int64)
-        v = np.rint(intrinsics.fy * q[:, 1] / z + intrinsics.cy).astype(np.int64)
-        inside = ahead & (u >= 0) & (v >= 0) & (u < width) & (v < height)
+        u, v, inside = pixels_of(q, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, (height, width))
         measured = depth[v[inside], u[inside]]
         free[inside] = np.isfinite(measured) & (measured > q[inside, 2] + tolerance_m)
         return free
@@ -280,7 +279,7 @@ def cloud_size(points_arm, ground: GroundModel, *, camera_arm_m=None, complete_h
                 # its height and ends farther away, on the ground behind the rock) is not rock. Tested at the
                 # point itself: its foot on the ground is almost never seen past (the ray to the foot ends at
                 # the foot), so testing the feet carves next to nothing (see docs/notes/sizing.md).
-                lifted = origin + hidden_ab @ frame + np.multiply.outer(hidden_h, normal)
+                lifted = lift_to_points((origin, frame, normal), hidden_ab, hidden_h)
                 keep = ~np.asarray(seen_through(lifted), dtype=bool)
                 hidden_ab, hidden_h = hidden_ab[keep], hidden_h[keep]
             ab, h = np.r_[ab, hidden_ab], np.r_[h, hidden_h]

@@ -39,15 +39,25 @@ EXTEND_MIN_POINTS = 10
 STRIDE = 2
 
 
+def pixels_of(q: np.ndarray, fx: float, fy: float, cx: float, cy: float, shape) -> tuple:
+    """Camera-frame points q (N, 3), metres (z ahead) -> (u, v, inside): the nearest pixel's column and row
+    (N,) int64 and (N,) bool, True where the point is ahead of the camera and its pixel inside an image of
+    `shape` (H, W). The projection every free-space test here reads its depth map through."""
+    ahead = q[:, 2] > 1e-6
+    z = np.where(ahead, q[:, 2], 1.0)
+    u = np.rint(fx * q[:, 0] / z + cx).astype(np.int64)
+    v = np.rint(fy * q[:, 1] / z + cy).astype(np.int64)
+    return u, v, ahead & (u >= 0) & (v >= 0) & (u < shape[1]) & (v < shape[0])
+
+
 class OtherViews:
     """The other views' depth maps placed in the arm frame, with the free-space and surface tests above."""
 
     def __init__(self, view_depths, T_arm_from_camera: np.ndarray):
         """view_depths: `ViewDepth` records (K 3x3 px, T_view_from_camera 4x4, depth (H, W) metres, baseline_m);
         T_arm_from_camera: 4x4 of the Reconstruction's `left` camera, which their poses are given from."""
-        self.T_arm_from_camera = np.asarray(T_arm_from_camera, dtype=np.float64)
-        T_camera_from_arm = np.linalg.inv(self.T_arm_from_camera)
-        self.views = [(np.asarray(v.T_view_from_camera, dtype=np.float64) @ T_camera_from_arm,
+        self.T_camera_from_arm = np.linalg.inv(np.asarray(T_arm_from_camera, dtype=np.float64))
+        self.views = [(np.asarray(v.T_view_from_camera, dtype=np.float64) @ self.T_camera_from_arm,
                        np.asarray(v.K, dtype=np.float64), v.depth, float(v.baseline_m)) for v in view_depths]
         self._points = None
 
@@ -59,11 +69,8 @@ class OtherViews:
         surface = np.zeros_like(free)
         for column, (T, K, depth, baseline) in enumerate(self.views):
             q = points @ T[:3, :3].T + T[:3, 3]
-            ahead = q[:, 2] > 1e-6
-            z = np.where(ahead, q[:, 2], 1.0)
-            u = np.rint(K[0, 0] * q[:, 0] / z + K[0, 2]).astype(np.int64)
-            v = np.rint(K[1, 1] * q[:, 1] / z + K[1, 2]).astype(np.int64)
-            inside = np.flatnonzero(ahead & (u >= 0) & (v >= 0) & (u < depth.shape[1]) & (v < depth.shape[0]))
+            u, v, ok = pixels_of(q, K[0, 0], K[1, 1], K[0, 2], K[1, 2], depth.shape)
+            inside = np.flatnonzero(ok)
             measured = depth[v[inside], u[inside]].astype(np.float64)
             zi = q[inside, 2]
             margin = MARGIN_M + 3.0 * zi**2 * SIGMA_D_PX / (K[0, 0] * max(baseline, 1e-9))
@@ -100,7 +107,7 @@ class OtherViews:
         if not len(own):
             return np.zeros((0, 3))
         lo, hi = own.min(axis=0) - box_margin_m, own.max(axis=0) + box_margin_m
-        T_camera_from_arm = np.linalg.inv(self.T_arm_from_camera)
+        T_camera_from_arm = self.T_camera_from_arm
         kept = []
         for index, points in enumerate(self.points_arm()):
             near = (points[:, 0] >= lo[0]) & (points[:, 0] <= hi[0]) & (points[:, 1] >= lo[1]) & (points[:, 1] <= hi[1])
@@ -109,10 +116,7 @@ class OtherViews:
             if not len(candidates):
                 continue
             q = candidates @ T_camera_from_arm[:3, :3].T + T_camera_from_arm[:3, 3]
-            z = np.where(q[:, 2] > 1e-6, q[:, 2], 1.0)
-            u = np.rint(intrinsics.fx * q[:, 0] / z + intrinsics.cx).astype(np.int64)
-            v = np.rint(intrinsics.fy * q[:, 1] / z + intrinsics.cy).astype(np.int64)
-            ok = (q[:, 2] > 1e-6) & (u >= 0) & (v >= 0) & (u < mask.shape[1]) & (v < mask.shape[0])
+            u, v, ok = pixels_of(q, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, mask.shape)
             ok[ok] = mask[v[ok], u[ok]]
             with np.errstate(invalid="ignore"):
                 ok[ok] = reference_depth[v[ok], u[ok]] < q[ok, 2] - HIDDEN_M  # behind the rock's visible face
@@ -175,4 +179,4 @@ def extend_feet(feet: np.ndarray, view: np.ndarray, seen_ab: np.ndarray, visible
     return out
 
 
-__all__ = ["OtherViews", "carve_runs", "extend_feet", "MIN_VIEWS", "SIGMA_D_PX", "FOOT_HEIGHT_M"]
+__all__ = ["OtherViews", "carve_runs", "extend_feet", "pixels_of", "MIN_VIEWS", "SIGMA_D_PX", "FOOT_HEIGHT_M"]

@@ -140,8 +140,15 @@ def _other_noise_realisations(scenes, seeds=(1, 2, 3)) -> dict:
 
 # Scenes rendered at bench time from seeds the segmentation, sizing and stereo were not designed on; when each
 # set was added and which later choices saw its figures: docs/notes/rendering.md. (name, seed, reach_m, rocks).
-HELD_OUT_SCENES = tuple((f"rover-held-out-{seed}", seed, 2.3, 9) for seed in (*range(111, 115), *range(311, 315))) \
-    + tuple((f"bench-held-out-{seed}", seed, 1.0, 8) for seed in (*range(211, 215), *range(411, 415)))
+def held_out_scene(seed: int) -> tuple[str, int, float, int]:
+    """(name, seed, reach_m, rocks) of a held-out scene: seeds 1xx and 3xx the rover rig (reach 2.3 m, 9 rocks),
+    2xx and 4xx the bench rig (1.0 m, 8 rocks)."""
+    rover = (seed // 100) % 2 == 1
+    return (f"{'rover' if rover else 'bench'}-held-out-{seed}", seed, 2.3 if rover else 1.0, 9 if rover else 8)
+
+
+HELD_OUT_SCENES = tuple(held_out_scene(seed) for seed in (*range(111, 115), *range(311, 315), *range(211, 215),
+                                                          *range(411, 415)))
 
 
 def _held_out() -> dict:

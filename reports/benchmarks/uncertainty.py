@@ -35,13 +35,12 @@ QUANTITIES = ("size_cloud", "size_five_point", "distance", "orientation", "heigh
 
 
 def home_scene(seed: int):
-    """The SceneSpec of a held-out scene of our renderer, as reports/benchmarks/rocks.py's HELD_OUT_SCENES make
-    them: seeds 1xx and 3xx the rover rig (reach 2.3 m, 9 rocks), 2xx and 4xx the bench rig (1.0 m, 8 rocks)."""
+    """The SceneSpec of a held-out scene of our renderer (reports/benchmarks/rocks.py's `held_out_scene`)."""
     from datasets.render import SceneSpec
+    from reports.benchmarks.rocks import held_out_scene
 
-    rover = (seed // 100) % 2 == 1
-    name = f"{'rover' if rover else 'bench'}-held-out-{seed}"
-    return SceneSpec(name=name, seed=seed, reach_m=2.3 if rover else 1.0, rocks=9 if rover else 8)
+    name, seed, reach_m, rocks = held_out_scene(seed)
+    return SceneSpec(name=name, seed=seed, reach_m=reach_m, rocks=rocks)
 
 
 def held_out_scenes(seeds, root: Path) -> list:
@@ -254,7 +253,9 @@ def run() -> dict:
         for dataset in held_out_scenes(CHECKING_SEEDS, Path(root)):   # one scene's arrays in memory at a time
             scenes = collect([dataset])
             f, e = pixel_errors(scenes)
-            features, errors, rows = features + f, errors + e, rows + rock_rows(scenes)
+            features += f
+            errors += e
+            rows += rock_rows(scenes)
     sigmas = np.concatenate([SIGMA_TABLE[f] for f in features])
     rows = evaluated(rows)
     checked = [r for r in rows if in_reach(r)]
