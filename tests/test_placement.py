@@ -17,7 +17,8 @@ import pytest
 from datasets import DatasetError, InstrumentConfig, load
 from pipeline.measurement.arm import arm_model, forward, inverse, pose_error
 from pipeline.measurement.clearance import SceneCloud
-from pipeline.measurement.contact import best_patch, candidate_patches, fit_plane
+from pipeline.measurement.contact import (SUPPORT, StereoNoise, best_patch, candidate_patches, fit_plane,
+                                          quadric_normal, steadied)
 from pipeline.measurement.placement import REASONS, model_for, place
 
 GROUND_Z = -0.8
@@ -306,3 +307,49 @@ def test_pooling_leaves_a_flat_box_top_and_steadies_a_sparse_noisy_slab():
                               (pooled_error, best_patch(candidates, INSTRUMENT, points_arm=top, vertical=UP))):
             errors.append(math.degrees(math.acos(min(1.0, float(patch.normal @ true)))))
     assert np.mean(pooled_error) < 0.8 * np.mean(ranked_error)   # 3.8 against 5.5 deg
+
+
+def test_a_quadric_gives_the_normal_at_the_centre_of_a_curved_patch():
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-0.04, 0.04, (400, 2))
+    x, y = xy[:, 0], xy[:, 1]
+    offsets = np.stack([x, y, 0.001 + 0.1 * x - 0.05 * y + 2 * x * x + x * y - y * y], 1)
+    normal = quadric_normal(offsets, UP, 0.03)
+    expected = np.array([-0.1, 0.05, 1.0]) / np.linalg.norm([-0.1, 0.05, 1.0])
+    assert np.allclose(normal, expected, atol=1e-9)
+    assert quadric_normal(offsets[:11], UP, 0.03) is None   # too few points for six terms
+
+
+def test_the_normal_is_steadied_by_a_wider_quadric_only_where_the_depth_noise_is_above_the_floor():
+    """A 12 cm sphere's top 3.4 m from the camera, 4 mm apart, its depth noise smooth over ~1 cm (SGBM's is
+    correlated over its block) and 8 mm along the rays: over 12 draws the steadied normal is nearer the
+    sphere's normal at the patch centre than the pooled plane's. With a quiet pair nothing changes."""
+    from scipy.ndimage import gaussian_filter
+
+    sphere, camera = np.array([0.0, 3.0, -0.74]), np.array([0.0, 0.0, 1.0])
+    axis = (sphere - camera) / np.linalg.norm(sphere - camera)
+    depth = float((sphere - camera) @ axis)
+    noisy = StereoNoise(camera, axis, focal_baseline=depth**2 * 0.25 / 0.008)
+    quiet = StereoNoise(camera, axis, focal_baseline=depth**2 * 0.25 / 0.0005)
+    pooled_error, steadied_error = [], []
+    for seed in range(12):
+        draw = np.random.default_rng(200 + seed)
+        gx, gy = np.meshgrid(np.arange(-0.1, 0.1001, 0.004), np.arange(-0.1, 0.1001, 0.004))
+        field = gaussian_filter(draw.normal(0.0, 1.0, gx.shape), 2.0)
+        keep = (gx**2 + gy**2).ravel() < 0.1**2
+        gx, gy, field = gx.ravel()[keep], gy.ravel()[keep], (field / field.std()).ravel()[keep]
+        top = sphere + np.stack([gx, gy, np.sqrt(0.12**2 - gx**2 - gy**2)], 1)
+        rays = (top - camera) / np.linalg.norm(top - camera, axis=1)[:, None]
+        top = top + rays * (field * ((top - camera) @ axis) ** 2 * 0.25 / noisy.focal_baseline)[:, None]
+        pooled = best_patch(candidate_patches(top, UP, INSTRUMENT), INSTRUMENT, points_arm=top, vertical=UP)
+        assert steadied(pooled, top, UP, INSTRUMENT, quiet) is pooled
+        same = best_patch(candidate_patches(top, UP, INSTRUMENT), INSTRUMENT, points_arm=top, vertical=UP,
+                          noise=quiet)
+        assert np.array_equal(same.normal, pooled.normal) and same.tilt_deg == pooled.tilt_deg
+        steady = steadied(pooled, top, UP, INSTRUMENT, noisy)
+        assert steady.tilt_deg == pytest.approx(math.degrees(math.acos(steady.normal @ UP)))
+        assert np.array_equal(steady.centre, pooled.centre) and steady.roughness_rms_mm == pooled.roughness_rms_mm
+        true = (pooled.centre - sphere) / np.linalg.norm(pooled.centre - sphere)
+        for errors, patch in ((pooled_error, pooled), (steadied_error, steady)):
+            errors.append(math.degrees(math.acos(min(1.0, float(patch.normal @ true)))))
+    assert SUPPORT == 1.5 and np.mean(steadied_error) < 0.85 * np.mean(pooled_error)   # 4.9 against 6.3 deg

@@ -18,11 +18,13 @@ The best patch is covered (coverage >= `min_coverage`), then, first, within both
 then by the least of tilt / max_tilt + roughness / max_roughness + depth below the rock's top / diameter.
 Given the rock's points, `best_patch` then pools that patch with its overlapping covered neighbours within
 the limits (`pooled_patch`: normals and centres averaged with weights 1 / the plane fit's normal variance).
+Given the pair's depth noise (`StereoNoise`), a patch whose points are noisier than NOISE_FLOOR_MM along its
+normal takes its normal from a quadric over a wider disc (`steadied`).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -31,12 +33,41 @@ from datasets.model import InstrumentConfig
 
 SLAB_M = 0.02
 """A refined patch keeps the points within this distance of the plain fit's plane (and within the disc)."""
-MIN_COVERAGE = 0.5
+MIN_COVERAGE = 0.6
 """A patch is covered when its points fill this share of the disc (cells of a quarter radius). Set on the tuning
-half of the placement bench (0.5 of 0.5..0.9: the least 90th percentile of the normal error;
-docs/notes/placement.md)."""
+half of the placement bench by the least 90th percentile of the normal error over 0.5..0.9 (0.6 since the
+normal is `steadied`, by 0.02 deg over 0.5; docs/notes/placement.md)."""
 Instrument = InstrumentConfig
 """The instrument's contact plate and its limits ([instrument] of dataset.toml, datasets.InstrumentConfig)."""
+NOISE_FLOOR_MM = 3.0
+"""Depth noise along the normal (mm, `StereoNoise.along_mm`) above which `steadied` widens the normal's fit.
+Set on the tuning half of the placement bench (3.0 of 1..5 mm: the least 90th percentile of the normal error
+with the in-reach one no worse than without, then the least median; docs/notes/placement.md)."""
+SUPPORT = 1.5
+"""`steadied`'s quadric is fitted over this x the contact radius: the least of 1.25 / 1.5 / 1.75 / 2 at which
+it was nearer the truth than the pooled plane on a noisy synthetic top (tests/test_placement.py)."""
+
+
+@dataclass(frozen=True)
+class StereoNoise:
+    """A stereo pair's depth noise in the arm frame: a point at depth z (along the left camera's optical axis)
+    is off along its ray by sigma_z = z^2 sigma_d / (f B) (the segmentation's noise model)."""
+
+    camera_m: np.ndarray
+    """(3,) the left camera's centre, arm frame, metres."""
+    axis: np.ndarray
+    """(3,) unit, its optical axis in the arm frame."""
+    focal_baseline: float
+    """f (px) x B (m)."""
+    sigma_d_px: float = 0.25
+
+    def along_mm(self, points: np.ndarray, normal: np.ndarray) -> float:
+        """RMS over `points` (N, 3) of that noise projected on the unit `normal` (3,), in mm."""
+        rays = np.asarray(points, dtype=np.float64) - self.camera_m
+        depth = rays @ self.axis
+        sigma = depth**2 * self.sigma_d_px / self.focal_baseline
+        along = sigma * np.abs(rays @ normal) / np.linalg.norm(rays, axis=1)
+        return float(1e3 * np.sqrt(np.mean(along**2))) if len(along) else 0.0
 
 
 @dataclass(frozen=True)
@@ -234,17 +265,20 @@ def patch_score(patch: Patch, instrument: Instrument) -> float:
 
 
 def best_patch(patches: list[Patch], instrument: Instrument, min_coverage: float = MIN_COVERAGE,
-               points_arm: np.ndarray | None = None, vertical: np.ndarray | None = None) -> Patch | None:
+               points_arm: np.ndarray | None = None, vertical: np.ndarray | None = None,
+               noise: StereoNoise | None = None) -> Patch | None:
     """The best covered patch (module docstring); None when no patch covers min_coverage of the disc.
 
     Given the rock's points (N, 3) and the local vertical (3,) the candidates came from, the best one is
-    pooled with its overlapping neighbours (`pooled_patch`); without them it is returned as ranked."""
+    pooled with its overlapping neighbours (`pooled_patch`), then `steadied` by the pair's `noise` if given;
+    without the points it is returned as ranked."""
     if not any(p.coverage >= min_coverage for p in patches):
         return None
     best = min(patches, key=lambda p: _rank(p, instrument, min_coverage))
     if points_arm is None or vertical is None:
         return best
-    return pooled_patch(best, patches, points_arm, vertical, instrument, min_coverage)
+    pooled = pooled_patch(best, patches, points_arm, vertical, instrument, min_coverage)
+    return pooled if noise is None else steadied(pooled, points_arm, vertical, instrument, noise)
 
 
 def pooled_patch(best: Patch, patches: list[Patch], points_arm: np.ndarray, vertical: np.ndarray,
@@ -283,3 +317,54 @@ def pooled_patch(best: Patch, patches: list[Patch], points_arm: np.ndarray, vert
                  coverage=local.coverage, points=local.points,
                  depth_m=best.depth_m + float((best.centre - centre) @ vertical),
                  normal_sigma_deg=float(1.0 / math.sqrt(weights.sum())))
+
+
+def steadied(patch: Patch, points_arm: np.ndarray, vertical: np.ndarray, instrument: Instrument,
+             noise: StereoNoise, floor_mm: float | None = None) -> Patch:
+    """`patch` with its normal (and tilt) from a wider fit where the stereo noise dominates; else unchanged.
+
+    Why: far away a contact disc holds 40-130 points with several mm of correlated depth noise, and a plane over
+    a wider disc would take in the top's curvature. A quadric (z = a + bx + cy + dx^2 + exy + fy^2 across the
+    normal, Tukey-reweighted) over SUPPORT x the radius keeps the curvature out of the gradient at the centre
+    and averages over more of the noise. It is used where the disc's noise along the normal
+    (`StereoNoise.along_mm`) exceeds floor_mm (NOISE_FLOOR_MM by default): near, where the noise is small, the
+    pooled plane is as good and sees less of the rock's shoulders. Centre, roughness and coverage unchanged."""
+    floor_mm = NOISE_FLOOR_MM if floor_mm is None else floor_mm
+    radius = instrument.contact_diameter_m / 2.0
+    points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
+    points = points[np.isfinite(points).all(axis=1)]
+    offsets = points - patch.centre
+    height = offsets @ patch.normal
+    disc = (np.abs(height) <= SLAB_M) & (np.einsum("ij,ij->i", offsets, offsets) - height**2 <= radius * radius)
+    if floor_mm is None or noise.along_mm(points[disc], patch.normal) <= floor_mm:
+        return patch
+    normal = quadric_normal(offsets, patch.normal, SUPPORT * radius)
+    if normal is None:
+        return patch
+    vertical = np.asarray(vertical, dtype=np.float64) / np.linalg.norm(vertical)
+    normal = normal if normal @ vertical > 0 else -normal
+    return replace(patch, normal=normal, tilt_deg=float(np.degrees(np.arccos(np.clip(normal @ vertical, -1.0, 1.0)))))
+
+
+def quadric_normal(offsets: np.ndarray, normal: np.ndarray, support: float, iterations: int = 4):
+    """The normal (3,) at the origin of a quadric height field fitted to `offsets` (N, 3, metres, from the
+    patch centre) across `normal`, over the points within `support` (m) across it and 2 SLAB_M along it;
+    Tukey's biweight as `fit_plane`. None when fewer than 12 points lie there."""
+    e1, e2 = plane_basis(normal)
+    x, y, z = offsets @ e1, offsets @ e2, offsets @ normal
+    inside = (np.abs(z) <= 2 * SLAB_M) & (x * x + y * y <= support * support)
+    if inside.sum() < 12:
+        return None
+    x, y, z = x[inside], y[inside], z[inside]
+    design = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], 1)
+    weights = np.ones(len(z))
+    for round_ in range(iterations + 1):
+        coefficients, *_ = np.linalg.lstsq(design * weights[:, None], z * weights, rcond=None)
+        residuals = z - design @ coefficients
+        if round_ == iterations:
+            break
+        scale = max(4.685 * 1.4826 * np.median(np.abs(residuals - np.median(residuals))), 5e-4)
+        r = residuals / scale
+        weights = np.sqrt(np.where(np.abs(r) < 1.0, (1.0 - r * r) ** 2, 0.0))
+    tilted = np.asarray(normal, dtype=np.float64) - coefficients[1] * e1 - coefficients[2] * e2
+    return tilted / np.linalg.norm(tilted)

@@ -5,8 +5,8 @@ calls `place_targets` last, and reports/ writes each target's `placement` (repor
 (touchable and feasible). Figures and what was tried: docs/notes/placement.md.
 
 Per target, in order, stopping at the first failure (that is the `reason`):
-1. the best contact patch on the rock's points (`contact.best_patch`): "no patch" (none covers the disc),
-   "too tilted", "too rough" (`[instrument]` limits);
+1. the best contact patch on the rock's points (`contact.best_patch`, its normal steadied by the pair's depth
+   noise, `stereo_noise`): "no patch" (none covers the disc), "too tilted", "too rough" (`[instrument]` limits);
 2. inverse kinematics of the dataset's arm model (`arm.inverse`) for the instrument's face at the patch centre
    pointing against the patch normal: "out of reach", "joint limit";
 3. the clearance of each solution (`clearance.pose_clearance`); the one with the most is kept: "collision"
@@ -25,7 +25,7 @@ import numpy as np
 
 from pipeline.measurement.arm import ArmModel, ArmPose, arm_model, forward, inverse
 from pipeline.measurement.clearance import SceneCloud, pose_clearance
-from pipeline.measurement.contact import Instrument, Patch, best_patch, candidate_patches
+from pipeline.measurement.contact import Instrument, Patch, StereoNoise, best_patch, candidate_patches
 
 STANDOFF_M = 0.02
 """The approach cylinder stops this far above the contact plane, and the points under the plate (within its
@@ -82,12 +82,13 @@ def capsules(model: ArmModel, pose: ArmPose, contact: np.ndarray, normal: np.nda
 
 
 def place(points_arm: np.ndarray, vertical: np.ndarray, model: ArmModel, instrument: Instrument,
-          scene: "SceneCloud | callable") -> Placement:
+          scene: "SceneCloud | callable", noise: StereoNoise | None = None) -> Placement:
     """The placement check of one rock's points (N, 3) arm frame with the local vertical (3,).
 
-    scene: a SceneCloud or a function returning one (built only when a target gets as far as clearance)."""
+    scene: a SceneCloud or a function returning one (built only when a target gets as far as clearance);
+    noise: the pair's depth noise (`stereo_noise`), None to leave the patch's normal as pooled."""
     patch = best_patch(candidate_patches(points_arm, vertical, instrument), instrument, points_arm=points_arm,
-                       vertical=vertical)
+                       vertical=vertical, noise=noise)
     if patch is None:
         return Placement(False, "no patch")
     if patch.tilt_deg > instrument.max_tilt_deg:
@@ -132,6 +133,18 @@ def scene_points(rec) -> np.ndarray:
     return points.reshape(-1, 3).astype(np.float64)
 
 
+def stereo_noise(rec) -> StereoNoise | None:
+    """The depth-noise model of a Reconstruction's pair in its arm frame (`contact.StereoNoise`); None without
+    an arm frame or a baseline."""
+    T = getattr(rec, "T_arm_from_camera", None)
+    baseline = getattr(rec, "baseline_m", None)
+    if T is None or not baseline:
+        return None
+    T = np.asarray(T, dtype=np.float64)
+    return StereoNoise(camera_m=T[:3, 3].copy(), axis=T[:3, 2] / np.linalg.norm(T[:3, 2]),
+                       focal_baseline=float(rec.intrinsics.fx) * float(baseline))
+
+
 def place_targets(rec, segmentation, targets) -> list[str]:
     """Set `placement` and `seconds_placement` on each Target (pipeline.measurement.targets) from the
     segmentation's rock of the same id; returns notes for the scene (none so far: `model_for` says how the
@@ -142,6 +155,7 @@ def place_targets(rec, segmentation, targets) -> list[str]:
     rocks = {rock.id: rock for rock in segmentation.rocks}
     ground = segmentation.ground
     built: list[SceneCloud] = []
+    noise = stereo_noise(rec)
 
     def scene() -> SceneCloud:
         if not built:
@@ -158,6 +172,6 @@ def place_targets(rec, segmentation, targets) -> list[str]:
         centre = np.nanmean(points, axis=0) if len(points) else np.zeros(3)
         vertical = np.array([0.0, 0.0, 1.0]) if ground.tilted else ground.local_normal(centre)
         started = time.perf_counter()
-        target.placement = place(points, vertical, model, instrument, scene)
+        target.placement = place(points, vertical, model, instrument, scene, noise)
         target.seconds_placement = time.perf_counter() - started
     return []

@@ -119,7 +119,7 @@ def _scene_rows(dataset, spec, half: str) -> tuple[list[dict], dict]:
     from datasets.scene import build_scene
     from pipeline.measurement import match_by_labels, measure_targets
     from pipeline.measurement.contact import best_patch, candidate_patches, fit_plane
-    from pipeline.measurement.placement import model_for, place, scene_points
+    from pipeline.measurement.placement import model_for, place, scene_points, stereo_noise
     from pipeline.measurement.clearance import SceneCloud
     from pipeline.reconstruction import reconstruct
     from pipeline.segmentation import refine_rock_tops, segment_rocks
@@ -149,13 +149,14 @@ def _scene_rows(dataset, spec, half: str) -> tuple[list[dict], dict]:
     instrument = dataset.instrument
     radius = instrument.contact_diameter_m / 2
     rows, place_s = [], []
+    noise = stereo_noise(rec)
     for index, target in enumerate(targets):
         rock = by_id[target.id]
         vertical = np.array([0.0, 0.0, 1.0]) if seg.ground.tilted else seg.ground.local_normal(rock.points_arm.mean(0))
         best = math.inf
         for _ in range(3):
             started = time.perf_counter()
-            place(rock.points_arm, vertical, model, instrument, cloud)
+            place(rock.points_arm, vertical, model, instrument, cloud, noise)
             best = min(best, time.perf_counter() - started)
         place_s.append(best)
         if index not in matches or matches[index] not in rocks:
@@ -163,7 +164,8 @@ def _scene_rows(dataset, spec, half: str) -> tuple[list[dict], dict]:
         truth = rocks[matches[index]]
         for coverage in COVERAGES:
             patch = best_patch(candidate_patches(rock.points_arm, vertical, instrument, min_coverage=coverage),
-                               instrument, min_coverage=coverage, points_arm=rock.points_arm, vertical=vertical)
+                               instrument, min_coverage=coverage, points_arm=rock.points_arm, vertical=vertical,
+                               noise=noise)
             if patch is None:
                 rows.append({"half": half, "scene": spec.name, "coverage": coverage, "patch": False})
                 continue
