@@ -110,13 +110,18 @@ def fit_plane(points: np.ndarray, iterations: int = 4) -> tuple[np.ndarray, np.n
         residuals = centred @ normal
         if round_ == iterations:
             break
-        scale = max(4.685 * 1.4826 * np.median(np.abs(residuals - np.median(residuals))), 5e-4)
-        r = residuals / scale
-        next_weights = np.where(np.abs(r) < 1.0, (1.0 - r * r) ** 2, 0.0)
+        next_weights = biweight(residuals)
         if next_weights.sum() < 3:
             break
         weights = next_weights
     return centre, normal, residuals
+
+
+def biweight(residuals: np.ndarray) -> np.ndarray:
+    """Tukey's biweight weights (N,) in 0..1 of residuals (N,) m: scale 4.685 x the MAD (floor 0.5 mm)."""
+    scale = max(4.685 * 1.4826 * np.median(np.abs(residuals - np.median(residuals))), 5e-4)
+    r = residuals / scale
+    return np.where(np.abs(r) < 1.0, (1.0 - r * r) ** 2, 0.0)
 
 
 def plane_basis(normal) -> tuple[np.ndarray, np.ndarray]:
@@ -363,8 +368,6 @@ def quadric_normal(offsets: np.ndarray, normal: np.ndarray, support: float, iter
         residuals = z - design @ coefficients
         if round_ == iterations:
             break
-        scale = max(4.685 * 1.4826 * np.median(np.abs(residuals - np.median(residuals))), 5e-4)
-        r = residuals / scale
-        weights = np.sqrt(np.where(np.abs(r) < 1.0, (1.0 - r * r) ** 2, 0.0))
+        weights = np.sqrt(biweight(residuals))   # least squares on rows scaled by sqrt(weight)
     tilted = np.asarray(normal, dtype=np.float64) - coefficients[1] * e1 - coefficients[2] * e2
     return tilted / np.linalg.norm(tilted)
