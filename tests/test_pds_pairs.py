@@ -264,6 +264,42 @@ def test_the_pds_bench_compares_each_lens_with_the_grey_pair_over_the_same_draws
     assert figures["cahvore"]["area_error_median_x_grey"] == pytest.approx(4.0 / 6.0, abs=1e-3)
 
 
+def test_the_paired_ratio_to_the_grey_pair_has_a_bootstrap_interval_over_rocks():
+    """Synthetic errors whose answer is known: identical errors give x 1 with an interval of width 0, errors
+    scaled by 1.5 give x 1.5; a (rock, draw) that one version misses is dropped from both; eight rocks whose
+    ratio scatters around 1.1 cannot tell whether the target is met, nor can one rock."""
+    from reports.benchmarks.pds import paired_figures, paired_ratio
+
+    rng = np.random.default_rng(3)
+    grey = rng.uniform(1.0, 30.0, (60, 3))                 # 60 rocks, 3 draws
+    same = paired_ratio(grey, grey.copy())
+    assert same["n_rocks"] == 60 and same["n_pairs"] == 180
+    for figure in ("median", "p90"):
+        assert same[figure]["ratio"] == 1.0 and same[figure]["ci_low"] == same[figure]["ci_high"] == 1.0
+        assert same[figure]["verdict"] == "met"
+    worse = grey * 1.5
+    worse[0, 0], grey_with_outlier = np.nan, grey.copy()
+    grey_with_outlier[0, 0] = 1e6                          # dropped with its pair: it moves nothing
+    scaled = paired_ratio(grey_with_outlier, worse)
+    assert scaled["n_pairs"] == 179
+    for figure in ("median", "p90"):
+        assert scaled[figure]["ratio"] == pytest.approx(1.5, abs=1e-3)
+        assert 1.499 <= scaled[figure]["ci_low"] <= scaled[figure]["ci_high"] <= 1.501
+        assert scaled[figure]["verdict"] == "not met"
+    few = rng.uniform(1.0, 30.0, (8, 3))
+    scatter = paired_ratio(few, few * 1.1 * rng.lognormal(0.0, 0.4, few.shape))
+    assert scatter["median"]["ci_low"] < 1.1 < scatter["median"]["ci_high"]
+    assert scatter["median"]["verdict"] == "unresolved"
+    errors = {"own": {"grey": {("a", 1): 2.0, ("a", 2): 4.0}, "cahvor": {("a", 1): 3.0, ("a", 2): 6.0}},
+              "draw1": {"grey": {("a", 1): 2.0, ("b", 1): 8.0}, "cahvor": {("a", 1): 3.0, ("b", 1): 12.0}}}
+    figures = paired_figures(errors)
+    assert set(figures) == {"cahvor"} and figures["cahvor"]["n_rocks"] == 3 and figures["cahvor"]["n_pairs"] == 4
+    assert figures["cahvor"]["median"]["ratio"] == 1.5
+    alone = paired_figures(errors, {"b"})["cahvor"]                # one rock: no interval
+    assert alone["n_rocks"] == 1 and alone["median"] == {"ratio": 1.5, "ci_low": None, "ci_high": None,
+                                                          "verdict": "unresolved"}
+
+
 def test_the_stretch_for_matching_keeps_the_dark_tail_textured():
     """Shadowed rock faces are the darkest few percent of a scene: the 8-bit copy the matcher sees must keep
     their texture (the former 0.5 / 99.5 stretch set 10 % of rover-stereo-a's rock pixels to 0), one stretch for

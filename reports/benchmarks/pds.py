@@ -2,17 +2,22 @@
 rectified from the models), run end to end; their figures side by side against the same truth.
 
 Tuning half: rover-stereo-a (seed 101), which the test thresholds in tests/test_pds_pairs.py were set on.
-Checking half: rover-stereo-b, bench-stereo-a, bench-stereo-b (the other shipped stereo scenes). Per scene and
-lens: rocks matched to truth, median / p90 footprint area error (the size the fuzzy system gets), median
-distance error, the largest TIndex difference from the pinhole pair, whether the truth rocks are ranked in the
-same order; the rectification's own check (the raw-to-rectified homography's fit); and the matcher's gross
-errors (`gross_errors`: the written disparity against the true disparity of the rectified cameras, on the
-truth's ground and rock pixels). The rover products are single band, so the pinhole pair is also run in grey
+Checking half: rover-stereo-b, bench-stereo-a, bench-stereo-b (the other shipped stereo scenes), and since
+2026-12-25 the eight scenes of RENDERED_CHECKING, rendered at bench time. Per scene and lens: rocks matched to
+truth, median / p90 footprint area error (the size the fuzzy system gets), median distance error, the largest
+TIndex difference from the pinhole pair, whether the truth rocks are ranked in the same order; the
+rectification's own check (the raw-to-rectified homography's fit); and the matcher's gross errors
+(`gross_errors`: the written disparity against the true disparity of the rectified cameras, on the truth's
+ground and rock pixels). The rover products are single band, so the pinhole pair is also run in grey
 ("grey": the same pair, colour dropped).
 `checking_pooled`: each lens's area errors over all the checking scenes' rocks (`pooled`), for the shipped
 noise draw; `checking_pooled_draws`: the same for each of NOISE_DRAWS, every version drawn again, the grey
 pinhole pair included (datasets.render.render_scene's noise_seed); `checking_pooled_mean`: their means.
-Record: docs/notes/stereo.md, decision 13.
+`checking_shipped_*`: the same over the three shipped checking scenes alone (the checking half before
+2026-12-25, so the record stays comparable). `checking_paired` (and `checking_shipped_paired`): per lens, its
+median and p90 area error pooled over rocks and draws over the grey pair's, with a 95 % bootstrap interval
+over rocks and a verdict on "within 10 %" (`paired_ratio`).
+Record: docs/notes/stereo.md, decision 13, and docs/notes/stereo-pds.md.
 """
 from __future__ import annotations
 
@@ -22,16 +27,30 @@ from pathlib import Path
 
 import numpy as np
 
+from reports.benchmarks.rocks import held_out_scene
+
 SCENES = {"rover-stereo-a": "tuning", "rover-stereo-b": "checking", "bench-stereo-a": "checking",
           "bench-stereo-b": "checking"}
 NOISE_DRAWS = (None, 1, 2)
 """The sensor-noise draws each version is run with (None: the shipped pair's and the products' own). One
 draw of the grey pinhole pair moved rover-stereo-a's p90 area error from 18.0 to 29.3 % (docs/notes/stereo.md,
 decision 13, 2026-12-25): a lens's figures are compared with the grey pair's over the same number of draws."""
+RENDERED_CHECKING = tuple(held_out_scene(s) for s in (*range(511, 515), *range(611, 615)))
+"""Checking scenes rendered at bench time, (name, seed, reach_m, rocks) by rocks.held_out_scene's rig rule
+(5xx the rover rig, 6xx the bench rig), from seeds used nowhere else in the project (added 2026-12-25)."""
+SHIPPED_CHECKING = frozenset(scene for scene, half in SCENES.items() if half == "checking")
+WITHIN = 1.10
+"""The target: a lens's figure at most 10 % above the grey pinhole pair's (lower is better)."""
+BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED = 9999, 28
+
+
+def _rock_errors(targets: dict) -> dict:
+    """{truth id: footprint area error %} of the matched targets `targets` ({truth id: target})."""
+    return {k: abs(t["size_cm2"] - t["truth"]["area_cm2"]) / t["truth"]["area_cm2"] * 100 for k, t in targets.items()}
 
 
 def _area_errors(targets: dict) -> list[float]:
-    return [abs(t["size_cm2"] - t["truth"]["area_cm2"]) / t["truth"]["area_cm2"] * 100 for t in targets.values()]
+    return list(_rock_errors(targets).values())
 
 
 def _area_figures(errors: list[float]) -> dict:
@@ -134,13 +153,14 @@ def _versions(root: Path, scene: str, work: Path, draw: int | None) -> list[Path
 
 
 def _scene_entry(root: Path, scene: str, folders: list[Path], out: Path) -> tuple[dict, dict]:
-    """(per-version figures of one scene and draw, per-version area errors %) from the runs in `out`."""
+    """(per-version figures of one scene and draw, per version {truth id: area error %}) from the runs in
+    `out`; `root / scene` is the rendered pinhole pair the versions were made from."""
     from datasets.pfm import read_pfm
 
     base, base_targets = _figures(json.loads((out / folders[0].name / "results.json").read_text()))
     base.update(gross_errors(read_pfm(out / folders[0].name / "disparity.pfm"),
                              *_truth_disparity(root / scene, folders[1], "grey")))
-    entry, errors = {"pinhole": base}, {"pinhole": _area_errors(base_targets)}
+    entry, errors = {"pinhole": base}, {"pinhole": _rock_errors(base_targets)}
     for folder in folders[1:]:   # grey, cahvor, cahvore
         version = folder.name.rsplit("-", 1)[1]
         results = json.loads((out / folder.name / "results.json").read_text())
@@ -154,7 +174,7 @@ def _scene_entry(root: Path, scene: str, folders: list[Path], out: Path) -> tupl
             lens["rectification_note"] = results["notes"][0]
         true, labels = _truth_disparity(root / scene, folder, version)
         lens.update(gross_errors(read_pfm(out / folder.name / "disparity.pfm"), true, labels))
-        entry[version], errors[version] = lens, _area_errors(targets)
+        entry[version], errors[version] = lens, _rock_errors(targets)
     return entry, errors
 
 
@@ -173,28 +193,101 @@ def mean_of_draws(draws: dict) -> dict:
     return out
 
 
+def _percentile(values: np.ndarray, q: float) -> np.ndarray:
+    """np.nanpercentile(values, q, axis=-1) (linear), vectorised over the rows; each row needs a finite value."""
+    ordered = np.sort(values, axis=-1)                      # NaN last
+    position = np.asarray((np.isfinite(values).sum(axis=-1) - 1) * q / 100.0)[..., None]
+    low = np.take_along_axis(ordered, np.floor(position).astype(int), axis=-1)
+    high = np.take_along_axis(ordered, np.ceil(position).astype(int), axis=-1)
+    return (low + (high - low) * (position - np.floor(position)))[..., 0]
+
+
+def paired_ratio(grey, lens, *, seed: int = BOOTSTRAP_SEED) -> dict:
+    """A lens's pooled median and p90 area error over the grey pair's, each with a 95 % confidence interval.
+
+    grey, lens: (rocks, draws) area errors (%) of the same rocks and noise draws, NaN where that version did
+    not match the rock in that draw; a (rock, draw) counts only where both versions have it. Each figure is
+    pooled over every counted (rock, draw). The interval: scipy.stats.bootstrap, percentile method,
+    BOOTSTRAP_RESAMPLES resamples with a fixed random_state, resampling rocks, each carrying its draws and both
+    versions' errors (paired; the draws are the same rocks under other sensor noise, so the rock is the unit).
+    Returns {"n_rocks", "n_pairs", "median": ..., "p90": ...}, each figure {"ratio", "ci_low", "ci_high",
+    "verdict"}: "met" where the interval lies at or below WITHIN, "not met" where it lies above, else
+    "unresolved" (the rocks cannot tell; so too, with no interval, for fewer than two rocks).
+    """
+    from scipy import stats
+
+    grey, lens = (np.asarray(a, dtype=np.float64).reshape(len(a), -1) for a in (grey, lens))
+    both = np.isfinite(grey) & np.isfinite(lens)
+    keep = both.any(axis=1)
+    grey, lens = (np.where(both, a, np.nan)[keep] for a in (grey, lens))
+    out: dict = {"n_rocks": int(keep.sum()), "n_pairs": int(both.sum())}
+    for name, q in (("median", 50), ("p90", 90)):
+        def statistic(rocks, axis=-1, q=q):
+            shape = (*rocks.shape[:-1], -1)
+            return _percentile(lens[rocks].reshape(shape), q) / _percentile(grey[rocks].reshape(shape), q)
+
+        rocks = np.arange(len(grey))
+        ratio = round(float(statistic(rocks)), 3)
+        if len(rocks) < 2:
+            out[name] = {"ratio": ratio, "ci_low": None, "ci_high": None, "verdict": "unresolved"}
+            continue
+        interval = stats.bootstrap((rocks,), statistic, vectorized=True, n_resamples=BOOTSTRAP_RESAMPLES,
+                                   batch=1000, method="percentile", confidence_level=0.95,
+                                   random_state=np.random.default_rng(seed)).confidence_interval
+        low, high = float(interval.low), float(interval.high)
+        verdict = "met" if high <= WITHIN else "not met" if low > WITHIN else "unresolved"
+        out[name] = {"ratio": ratio, "ci_low": round(low, 3), "ci_high": round(high, 3), "verdict": verdict}
+    return out
+
+
+def paired_figures(errors: dict, scenes=None) -> dict:
+    """`paired_ratio` of each version but grey against grey. errors: {draw: {version: {(scene, truth id): area
+    error %}}} of the checking rocks; scenes: the scenes to keep (None: all). Returns {version: paired_ratio}."""
+    keys = sorted({k for draw in errors.values() for version in draw.values() for k in version
+                   if scenes is None or k[0] in scenes})
+    if not keys:
+        return {}
+    table = {version: np.array([[errors[d][version].get(k, np.nan) for d in errors] for k in keys])
+             for version in next(iter(errors.values()))}
+    return {version: paired_ratio(table["grey"], values) for version, values in table.items() if version != "grey"}
+
+
 def run() -> dict:
+    from datasets.render import SceneSpec, render_scene
     from reports.cli import main
 
-    root = Path(__file__).resolve().parents[2] / "datasets" / "rendered"
-    figures: dict = {"scenes": {}, "checking_pooled_draws": {}}
+    shipped = Path(__file__).resolve().parents[2] / "datasets" / "rendered"
+    figures: dict = {"scenes": {}, "rendered_checking": [dict(zip(("name", "seed", "reach_m", "rocks"), s))
+                                                         for s in RENDERED_CHECKING],
+                     "checking_pooled_draws": {}, "checking_shipped_draws": {}}
+    errors: dict = {}
     with tempfile.TemporaryDirectory() as work:
         work = Path(work)
+        for name, seed, reach_m, rocks in RENDERED_CHECKING:
+            render_scene(SceneSpec(name=name, seed=seed, reach_m=reach_m, rocks=rocks), work / "rendered" / name)
+        scenes = [(shipped, scene, half) for scene, half in SCENES.items()
+                  if (shipped / scene / "dataset.toml").is_file()]
+        scenes += [(work / "rendered", name, "checking") for name, *_ in RENDERED_CHECKING]
         for draw in NOISE_DRAWS:
-            checking: dict[str, list[float]] = {"pinhole": [], "grey": [], "cahvor": [], "cahvore": []}
-            for scene, half in SCENES.items():
-                if not (root / scene / "dataset.toml").is_file():
-                    continue
+            key = "own" if draw is None else f"draw{draw}"
+            checking: dict[str, dict] = {"pinhole": {}, "grey": {}, "cahvor": {}, "cahvore": {}}
+            for root, scene, half in scenes:
                 folders = _versions(root, scene, work, draw)
                 out = work / f"out-{draw}"
                 main(["run", *map(str, folders), "--out", str(out), "--no-progress", "--force"])
-                entry, errors = _scene_entry(root, scene, folders, out)
+                entry, rock_errors = _scene_entry(root, scene, folders, out)
                 if draw is None:
                     figures["scenes"][scene] = {"half": half, **entry}
                 if half == "checking":
-                    for version, values in errors.items():
-                        checking[version] += values
-            figures["checking_pooled_draws"]["own" if draw is None else f"draw{draw}"] = pooled(checking)
+                    for version, values in rock_errors.items():
+                        checking[version].update({(scene, k): e for k, e in values.items()})
+            errors[key] = checking
+            figures["checking_pooled_draws"][key] = pooled({v: list(e.values()) for v, e in checking.items()})
+            figures["checking_shipped_draws"][key] = pooled({v: [x for (s, _), x in e.items() if s in SHIPPED_CHECKING]
+                                                             for v, e in checking.items()})
+    for half in ("pooled", "shipped"):
+        figures[f"checking_{half}_mean"] = mean_of_draws(figures[f"checking_{half}_draws"])
     figures["checking_pooled"] = figures["checking_pooled_draws"]["own"]
-    figures["checking_pooled_mean"] = mean_of_draws(figures["checking_pooled_draws"])
+    figures["checking_paired"] = paired_figures(errors)
+    figures["checking_shipped_paired"] = paired_figures(errors, SHIPPED_CHECKING)
     return figures
