@@ -15,7 +15,11 @@ poses and measurements.
 
 The seeds are CHECKING_SEEDS, never used for tuning; the fusion's settings (401, 403) and the hidden back's
 constants (pipeline/segmentation/hidden_views.py; 401, 403, 405, 407) were chosen on TUNING_SEEDS
-(docs/notes/multiview.md). Measures the reconstruction stage of the flow (images -> reconstruction ->
+(docs/notes/multiview.md). "pooled" is over all checking sets' rocks; "pooled_first_three" over those of
+FIRST_CHECKING_SEEDS alone, the checking half until 2026-12-25, to compare with the earlier records. Each
+pooled footprint median and p90 has a 95 % bootstrap interval over the rocks (`bootstrap_interval`), and
+each of issue 25's footprint limits (FOOTPRINT_TARGETS) a verdict from it (`verdict`): met, not met or
+unresolved. Measures the reconstruction stage of the flow (images -> reconstruction ->
 segmentation -> measurement -> TIndex -> reports) for multi-view sets. Figures: docs/results.md.
 """
 from __future__ import annotations
@@ -29,27 +33,74 @@ from pathlib import Path
 import numpy as np
 
 TUNING_SEEDS = (401, 403, 405, 407)
-CHECKING_SEEDS = (402, 404, 406)
+FIRST_CHECKING_SEEDS = (402, 404, 406)  # the checking half until 2026-12-25
+CHECKING_SEEDS = FIRST_CHECKING_SEEDS + (408, 410, 412)
 VIEWS = 13
+# issue 25's limits on the footprint |error| in per cent: route -> statistic -> limit
+FOOTPRINT_TARGETS = {"known_poses": {"median": 6.0, "p90": 15.0}, "sfm": {"median": 8.0}}
+BOOTSTRAP_RESAMPLES = 9999
+BOOTSTRAP_SEED = 25
+_STATISTICS = {"median": lambda x, axis=-1: np.median(x, axis=axis),
+               "p90": lambda x, axis=-1: np.percentile(x, 90, axis=axis)}
+
+
+def bootstrap_interval(values, statistic: str, resamples: int = BOOTSTRAP_RESAMPLES,
+                       seed: int = BOOTSTRAP_SEED) -> dict | None:
+    """The 95 % bootstrap interval of a statistic of per-rock values, resampling the rocks.
+
+    values: one figure per rock (non-finite ones are dropped); statistic: "median" or "p90" (np.percentile's
+    linear 90th percentile, as in the figures). scipy.stats.bootstrap, percentile method, with a generator
+    seeded by seed, so the same values give the same interval. Returns {"low", "high"}; both equal the value
+    when every value is the same; None for fewer than 3 values."""
+    from scipy.stats import bootstrap
+
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    if len(values) < 3:
+        return None
+    if np.ptp(values) == 0:
+        return {"low": float(values[0]), "high": float(values[0])}
+    interval = bootstrap((values,), _STATISTICS[statistic], n_resamples=resamples, confidence_level=0.95,
+                         method="percentile", vectorized=True, rng=np.random.default_rng(seed)).confidence_interval
+    return {"low": float(interval.low), "high": float(interval.high)}
+
+
+def verdict(interval: dict | None, limit: float) -> str:
+    """A target "figure <= limit" read from the figure's interval {"low", "high"}: "met" when all of it is
+    <= limit, "not met" when all of it is above, "unresolved" when it straddles the limit or is None."""
+    if interval is None or interval["low"] <= limit < interval["high"]:
+        return "unresolved"
+    return "met" if interval["high"] <= limit else "not met"
+
+
+def _footprint_errors(rows: list[dict]) -> np.ndarray:
+    footprint = np.array([100.0 * abs(r["cloud_area_cm2"] / r["truth_area_cm2"] - 1.0) for r in rows], dtype=float)
+    return footprint[np.isfinite(footprint)]
 
 
 def _route_figures(rows: list[dict]) -> dict:
     centroid = np.array([r["cloud_centroid_error_cm"] for r in rows], dtype=float)
-    footprint = np.array([100.0 * abs(r["cloud_area_cm2"] / r["truth_area_cm2"] - 1.0) for r in rows], dtype=float)
-    centroid, footprint = centroid[np.isfinite(centroid)], footprint[np.isfinite(footprint)]
+    centroid, footprint = centroid[np.isfinite(centroid)], _footprint_errors(rows)
     return {"rocks_scored": len(rows),
             "centroid_median_cm": float(np.median(centroid)) if len(centroid) else None,
             "footprint_median_pct": float(np.median(footprint)) if len(footprint) else None,
             "footprint_p90_pct": float(np.percentile(footprint, 90)) if len(footprint) else None}
 
 
-def _pool(results: list[dict]) -> dict:
+def _pool(results: list[dict], route: str) -> dict:
     required = sum(r["truth_rocks"] for r in results)
     rows = [row for r in results for row in r["rows"]]
-    return {"recall": sum(r["found"] for r in results) / required if required else None,
-            "precision": (sum(r["true_detections"] for r in results)
-                          / max(1, sum(r["targets"] + r["left_only"] for r in results))),
-            "truth_rocks": required, **_route_figures(rows)}
+    footprint = _footprint_errors(rows)
+    pooled = {"recall": sum(r["found"] for r in results) / required if required else None,
+              "precision": (sum(r["true_detections"] for r in results)
+                            / max(1, sum(r["targets"] + r["left_only"] for r in results))),
+              "truth_rocks": required, **_route_figures(rows), "footprint_rocks": len(footprint)}
+    for statistic in _STATISTICS:
+        pooled[f"footprint_{statistic}_ci95"] = interval = bootstrap_interval(footprint, statistic)
+        if statistic in FOOTPRINT_TARGETS.get(route, {}):
+            limit = FOOTPRINT_TARGETS[route][statistic]
+            pooled[f"footprint_{statistic}_target"] = {"limit_pct": limit, "verdict": verdict(interval, limit)}
+    return pooled
 
 
 def reference_pair_stereo(dataset):
@@ -138,8 +189,10 @@ def run(checking_seeds=CHECKING_SEEDS) -> dict:
     from pipeline.reconstruction.reconstruct import reconstruct
 
     cv2.setNumThreads(2)
-    figures: dict = {"cpu_count": os.cpu_count(), "views": VIEWS, "tuning_seeds": list(TUNING_SEEDS),
-                     "checking_seeds": list(checking_seeds), "scenes": {}}
+    figures: dict = {"cpu_count": os.cpu_count(), "load_average_1min_start": os.getloadavg()[0],
+                     "views": VIEWS, "tuning_seeds": list(TUNING_SEEDS),
+                     "checking_seeds": list(checking_seeds),
+                     "first_checking_seeds": list(FIRST_CHECKING_SEEDS), "scenes": {}}
     per_route: dict[str, list] = {"known_poses": [], "sfm": [], "reference_pair_stereo": []}
     with tempfile.TemporaryDirectory() as work:
         for seed in checking_seeds:
@@ -164,6 +217,10 @@ def run(checking_seeds=CHECKING_SEEDS) -> dict:
                                                                         equal_nan=True))
             entry["sfm_poses"] = pose_errors(known)
             figures["scenes"][f"multiview-{seed}"] = entry
-    figures["pooled"] = {route: _pool(results) for route, results in per_route.items()}
+    figures["pooled"] = {route: _pool(results, route) for route, results in per_route.items()}
+    first = [i for i, seed in enumerate(checking_seeds) if seed in FIRST_CHECKING_SEEDS]
+    if first and len(first) < len(checking_seeds):
+        figures["pooled_first_three"] = {route: _pool([results[i] for i in first], route)
+                                         for route, results in per_route.items()}
     figures["load_average_1min"] = os.getloadavg()[0]
     return figures
