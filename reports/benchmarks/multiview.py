@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from reports.study.stats import verdict
+
 TUNING_SEEDS = (401, 403, 405, 407)
 FIRST_CHECKING_SEEDS = (402, 404, 406)  # the checking half until 2026-12-25
 CHECKING_SEEDS = FIRST_CHECKING_SEEDS + (408, 410, 412)
@@ -63,14 +65,6 @@ def bootstrap_interval(values, statistic: str, resamples: int = BOOTSTRAP_RESAMP
     interval = bootstrap((values,), _STATISTICS[statistic], n_resamples=resamples, confidence_level=0.95,
                          method="percentile", vectorized=True, rng=np.random.default_rng(seed)).confidence_interval
     return {"low": float(interval.low), "high": float(interval.high)}
-
-
-def verdict(interval: dict | None, limit: float) -> str:
-    """A target "figure <= limit" read from the figure's interval {"low", "high"}: "met" when all of it is
-    <= limit, "not met" when all of it is above, "unresolved" when it straddles the limit or is None."""
-    if interval is None or interval["low"] <= limit < interval["high"]:
-        return "unresolved"
-    return "met" if interval["high"] <= limit else "not met"
 
 
 def _footprint_errors(rows: list[dict]) -> np.ndarray:

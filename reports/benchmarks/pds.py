@@ -216,6 +216,8 @@ def paired_ratio(grey, lens, *, seed: int = BOOTSTRAP_SEED) -> dict:
     """
     from scipy import stats
 
+    from reports.study.stats import verdict
+
     grey, lens = (np.asarray(a, dtype=np.float64).reshape(len(a), -1) for a in (grey, lens))
     both = np.isfinite(grey) & np.isfinite(lens)
     keep = both.any(axis=1)
@@ -235,8 +237,8 @@ def paired_ratio(grey, lens, *, seed: int = BOOTSTRAP_SEED) -> dict:
                                    batch=1000, method="percentile", confidence_level=0.95,
                                    random_state=np.random.default_rng(seed)).confidence_interval
         low, high = float(interval.low), float(interval.high)
-        verdict = "met" if high <= WITHIN else "not met" if low > WITHIN else "unresolved"
-        out[name] = {"ratio": ratio, "ci_low": round(low, 3), "ci_high": round(high, 3), "verdict": verdict}
+        out[name] = {"ratio": ratio, "ci_low": round(low, 3), "ci_high": round(high, 3),
+                     "verdict": verdict({"low": low, "high": high}, WITHIN)}
     return out
 
 

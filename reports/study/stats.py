@@ -45,6 +45,14 @@ def median_ci(values, resamples: int, seed: int) -> dict:
     return result
 
 
+def verdict(interval: dict | None, limit: float) -> str:
+    """A target "figure <= limit" read from the figure's interval {"low", "high"}: "met" when all of it is
+    <= limit, "not met" when all of it is above, "unresolved" when it straddles the limit or is None."""
+    if interval is None or interval["low"] <= limit < interval["high"]:
+        return "unresolved"
+    return "met" if interval["high"] <= limit else "not met"
+
+
 def bland_altman(a, b) -> dict:
     """Agreement of a with b: the percent difference 200 (a - b) / (a + b) against the mean (a + b) / 2.
 
