@@ -124,6 +124,18 @@ def biweight(residuals: np.ndarray) -> np.ndarray:
     return np.where(np.abs(r) < 1.0, (1.0 - r * r) ** 2, 0.0)
 
 
+def tilt_deg(normal: np.ndarray, vertical: np.ndarray) -> float:
+    """The angle (degrees) of a unit normal (3,) from the unit local vertical (3,)."""
+    return float(np.degrees(np.arccos(np.clip(normal @ vertical, -1.0, 1.0))))
+
+
+def on_disc(offsets: np.ndarray, normal: np.ndarray, radius: float) -> np.ndarray:
+    """(N,) bool: which offsets (N, 3) m from a patch centre lie on its disc: within SLAB_M of the plane of the
+    unit `normal` and within `radius` across it."""
+    height = offsets @ normal
+    return (np.abs(height) <= SLAB_M) & (np.einsum("ij,ij->i", offsets, offsets) - height**2 <= radius * radius)
+
+
 def plane_basis(normal) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors (3,) across a unit normal (3,), orthogonal to it and to each other."""
     n0, n1, n2 = (float(v) for v in normal)
@@ -200,10 +212,7 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
         # a point of the disc on that plane lies within hypot(radius, SLAB_M) of its centre, so across too
         near = np.asarray(across.query_ball_point([plain.centre @ e1, plain.centre @ e2],
                                                   math.hypot(radius, SLAB_M)), dtype=np.int64)
-        offsets = points[near] - plain.centre
-        height = offsets @ plain.normal
-        inside = (np.abs(height) <= SLAB_M) & (
-            np.einsum("ij,ij->i", offsets, offsets) - height**2 <= radius * radius)
+        inside = on_disc(points[near] - plain.centre, plain.normal, radius)
         if inside.sum() >= 6:
             patches[i] = _patch(points[near[inside]], vertical, radius, top)
     return patches
@@ -251,7 +260,7 @@ def _patch(patch_points: np.ndarray, vertical: np.ndarray, radius: float, top: f
     if normal @ vertical < 0:
         normal = -normal
     return Patch(
-        centre=centre, normal=normal, tilt_deg=float(np.degrees(np.arccos(np.clip(normal @ vertical, -1.0, 1.0)))),
+        centre=centre, normal=normal, tilt_deg=tilt_deg(normal, vertical),
         roughness_rms_mm=float(1e3 * np.sqrt(np.mean(residuals**2))),
         roughness_max_mm=float(1e3 * np.abs(residuals).max()),
         coverage=_coverage(patch_points - centre, normal, radius), points=len(patch_points),
@@ -310,14 +319,13 @@ def pooled_patch(best: Patch, patches: list[Patch], points_arm: np.ndarray, vert
     centre = weights @ np.array([p.centre for p in group]) / weights.sum()
     points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
     offsets = points[np.isfinite(points).all(axis=1)] - centre
-    height = offsets @ normal
-    inside = (np.abs(height) <= SLAB_M) & (np.einsum("ij,ij->i", offsets, offsets) - height**2 <= radius * radius)
+    inside = on_disc(offsets, normal, radius)
     if inside.sum() < 6:
         return best
     vertical = np.asarray(vertical, dtype=np.float64) / np.linalg.norm(vertical)
     local = _patch(offsets[inside] + centre, vertical, radius, 0.0)
     return Patch(centre=centre, normal=normal,
-                 tilt_deg=float(np.degrees(np.arccos(np.clip(normal @ vertical, -1.0, 1.0)))),
+                 tilt_deg=tilt_deg(normal, vertical),
                  roughness_rms_mm=local.roughness_rms_mm, roughness_max_mm=local.roughness_max_mm,
                  coverage=local.coverage, points=local.points,
                  depth_m=best.depth_m + float((best.centre - centre) @ vertical),
@@ -325,30 +333,27 @@ def pooled_patch(best: Patch, patches: list[Patch], points_arm: np.ndarray, vert
 
 
 def steadied(patch: Patch, points_arm: np.ndarray, vertical: np.ndarray, instrument: Instrument,
-             noise: StereoNoise, floor_mm: float | None = None) -> Patch:
+             noise: StereoNoise) -> Patch:
     """`patch` with its normal (and tilt) from a wider fit where the stereo noise dominates; else unchanged.
 
     Why: far away a contact disc holds 40-130 points with several mm of correlated depth noise, and a plane over
     a wider disc would take in the top's curvature. A quadric (z = a + bx + cy + dx^2 + exy + fy^2 across the
     normal, Tukey-reweighted) over SUPPORT x the radius keeps the curvature out of the gradient at the centre
     and averages over more of the noise. It is used where the disc's noise along the normal
-    (`StereoNoise.along_mm`) exceeds floor_mm (NOISE_FLOOR_MM by default): near, where the noise is small, the
-    pooled plane is as good and sees less of the rock's shoulders. Centre, roughness and coverage unchanged."""
-    floor_mm = NOISE_FLOOR_MM if floor_mm is None else floor_mm
+    (`StereoNoise.along_mm`) exceeds NOISE_FLOOR_MM: near, where the noise is small, the pooled plane is as
+    good and sees less of the rock's shoulders. Centre, roughness and coverage unchanged."""
     radius = instrument.contact_diameter_m / 2.0
     points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
     points = points[np.isfinite(points).all(axis=1)]
     offsets = points - patch.centre
-    height = offsets @ patch.normal
-    disc = (np.abs(height) <= SLAB_M) & (np.einsum("ij,ij->i", offsets, offsets) - height**2 <= radius * radius)
-    if floor_mm is None or noise.along_mm(points[disc], patch.normal) <= floor_mm:
+    if noise.along_mm(points[on_disc(offsets, patch.normal, radius)], patch.normal) <= NOISE_FLOOR_MM:
         return patch
     normal = quadric_normal(offsets, patch.normal, SUPPORT * radius)
     if normal is None:
         return patch
     vertical = np.asarray(vertical, dtype=np.float64) / np.linalg.norm(vertical)
     normal = normal if normal @ vertical > 0 else -normal
-    return replace(patch, normal=normal, tilt_deg=float(np.degrees(np.arccos(np.clip(normal @ vertical, -1.0, 1.0)))))
+    return replace(patch, normal=normal, tilt_deg=tilt_deg(normal, vertical))
 
 
 def quadric_normal(offsets: np.ndarray, normal: np.ndarray, support: float, iterations: int = 4):

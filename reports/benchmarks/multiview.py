@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reports.study.stats import verdict
+from reports.study.stats import interval_of, verdict
 
 TUNING_SEEDS = (401, 403, 405, 407)
 FIRST_CHECKING_SEEDS = (402, 404, 406)  # the checking half until 2026-12-25
@@ -51,20 +51,17 @@ def bootstrap_interval(values, statistic: str, resamples: int = BOOTSTRAP_RESAMP
     """The 95 % bootstrap interval of a statistic of per-rock values, resampling the rocks.
 
     values: one figure per rock (non-finite ones are dropped); statistic: "median" or "p90" (np.percentile's
-    linear 90th percentile, as in the figures). scipy.stats.bootstrap, percentile method, with a generator
-    seeded by seed, so the same values give the same interval. Returns {"low", "high"}; both equal the value
-    when every value is the same; None for fewer than 3 values."""
-    from scipy.stats import bootstrap
-
+    linear 90th percentile, as in the figures). `reports.study.stats.interval_of` (scipy.stats.bootstrap,
+    percentile method, seeded), so the same values give the same interval. Returns {"low", "high"}; both equal
+    the value when every value is the same; None for fewer than 3 values."""
     values = np.asarray(values, dtype=float)
     values = values[np.isfinite(values)]
     if len(values) < 3:
         return None
     if np.ptp(values) == 0:
         return {"low": float(values[0]), "high": float(values[0])}
-    interval = bootstrap((values,), _STATISTICS[statistic], n_resamples=resamples, confidence_level=0.95,
-                         method="percentile", vectorized=True, rng=np.random.default_rng(seed)).confidence_interval
-    return {"low": float(interval.low), "high": float(interval.high)}
+    low, high = interval_of(values, _STATISTICS[statistic], resamples, seed)
+    return {"low": low, "high": high}
 
 
 def _footprint_errors(rows: list[dict]) -> np.ndarray:

@@ -30,19 +30,28 @@ CLASSES = {
 UNKNOWN_WHY = {"family": "not in truth.json: our renderer draws one family of procedural rocks"}
 
 
-def median_ci(values, resamples: int, seed: int) -> dict:
-    """{"n", "median", "ci95": [lo, hi] or None}: the median and its bootstrap percentile interval (None for
-    fewer than 3 values or all equal)."""
+def interval_of(values, statistic, resamples: int, seed: int) -> list[float] | None:
+    """[lo, hi]: the CONFIDENCE bootstrap percentile interval of `statistic` (a function of an array and an
+    `axis`, e.g. np.median) over the finite `values`, resampled with a generator seeded by `seed`; None for
+    fewer than 3 finite values, all equal, or no resamples."""
     from scipy.stats import bootstrap
 
     values = np.asarray(values, dtype=np.float64)
     values = values[np.isfinite(values)]
-    result = {"n": int(len(values)), "median": float(np.median(values)) if len(values) else None, "ci95": None}
-    if len(values) >= 3 and np.ptp(values) > 0 and resamples > 0:
-        interval = bootstrap((values,), np.median, n_resamples=resamples, confidence_level=CONFIDENCE,
-                             method="percentile", rng=np.random.default_rng(seed)).confidence_interval
-        result["ci95"] = [float(interval.low), float(interval.high)]
-    return result
+    if len(values) < 3 or np.ptp(values) == 0 or resamples <= 0:
+        return None
+    interval = bootstrap((values,), statistic, n_resamples=resamples, confidence_level=CONFIDENCE,
+                         method="percentile", rng=np.random.default_rng(seed)).confidence_interval
+    return [float(interval.low), float(interval.high)]
+
+
+def median_ci(values, resamples: int, seed: int) -> dict:
+    """{"n", "median", "ci95": [lo, hi] or None}: the median and its bootstrap percentile interval (None for
+    fewer than 3 values or all equal)."""
+    values = np.asarray(values, dtype=np.float64)
+    values = values[np.isfinite(values)]
+    return {"n": int(len(values)), "median": float(np.median(values)) if len(values) else None,
+            "ci95": interval_of(values, np.median, resamples, seed)}
 
 
 def verdict(interval: dict | None, limit: float) -> str:
