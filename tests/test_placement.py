@@ -353,3 +353,40 @@ def test_the_normal_is_steadied_by_a_wider_quadric_only_where_the_depth_noise_is
         for errors, patch in ((pooled_error, pooled), (steadied_error, steady)):
             errors.append(math.degrees(math.acos(min(1.0, float(patch.normal @ true)))))
     assert SUPPORT == 1.5 and np.mean(steadied_error) < 0.85 * np.mean(pooled_error)   # 4.9 against 6.3 deg
+
+
+class _Lens:
+    """A thin oblate spheroid (semi-axes 5, 5 and 1 cm) in the form the placement bench's truth reads: a
+    centre, a rotation and the radius r(u) of each unit direction u (datasets/scene.py Rock)."""
+
+    centre = np.zeros(3)
+    rotation = np.eye(3)
+    axes = np.array([0.05, 0.05, 0.01])
+
+    def radius(self, u):
+        return 1.0 / np.sqrt(np.sum((np.asarray(u) / self.axes) ** 2, axis=1))
+
+
+def test_the_benchs_true_patch_is_the_first_surface_met_coming_down_the_normal():
+    """On a 2 cm thick lens the line 4 cm below the disc leaves the rock again; the true patch is still the whole
+    disc on the upper surface (it used to keep only the lines whose lower end was inside the rock)."""
+    from reports.benchmarks.placement import _disc, _true_patch
+
+    lens, radius = _Lens(), 0.0225
+    centre = np.array([0.0, 0.0, 0.01])
+    points = _true_patch(lens, centre, UP, radius)
+    assert len(points) == len(_disc(centre, UP, radius))
+    top = 0.01 * np.sqrt(1.0 - (points[:, 0] ** 2 + points[:, 1] ** 2) / 0.05**2)
+    assert np.abs(points[:, 2] - top).max() < 1e-6
+    below = _true_patch(lens, np.array([0.0, 0.0, 0.06]), UP, radius)   # the lens is out of reach below
+    assert len(below) == 0
+
+
+def test_the_plane_fits_median_is_numpys_to_the_bit():
+    from pipeline.measurement.contact import _median
+
+    rng = np.random.default_rng(7)
+    for n in (*range(1, 40), 255, 256, 1001):
+        values = rng.normal(0.0, 0.003, n)
+        assert _median(values) == np.median(values)
+    assert math.isnan(_median(np.array([])))

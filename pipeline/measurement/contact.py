@@ -119,9 +119,22 @@ def fit_plane(points: np.ndarray, iterations: int = 4) -> tuple[np.ndarray, np.n
 
 def biweight(residuals: np.ndarray) -> np.ndarray:
     """Tukey's biweight weights (N,) in 0..1 of residuals (N,) m: scale 4.685 x the MAD (floor 0.5 mm)."""
-    scale = max(4.685 * 1.4826 * np.median(np.abs(residuals - np.median(residuals))), 5e-4)
+    scale = max(4.685 * 1.4826 * _median(np.abs(residuals - _median(residuals))), 5e-4)
     r = residuals / scale
     return np.where(np.abs(r) < 1.0, (1.0 - r * r) ** 2, 0.0)
+
+
+def _median(values: np.ndarray) -> float:
+    """np.median of a finite 1-D array, bit for bit (the mean of the two middle values for an even count), by
+    one partition: np.median's own checks were a fifth of the patch search's time."""
+    n = len(values)
+    middle = n // 2
+    if n == 0:
+        return math.nan
+    if n % 2:
+        return float(np.partition(values, middle)[middle])
+    low, high = np.partition(values, (middle - 1, middle))[middle - 1:middle + 1]
+    return float((low + high) / 2.0)
 
 
 def tilt_deg(normal: np.ndarray, vertical: np.ndarray) -> float:
