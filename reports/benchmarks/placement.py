@@ -1,16 +1,18 @@
 """Benchmark "placement": the contact patch's tilt and roughness against the rendered truth, and its speed.
 
 Scenes, split by seed: the tuning half is the four shipped rendered stereo scenes (seeds 101, 103, 201, 202,
-datasets/rendered) and eight rendered at bench time (seeds 115-118, rover rig; 215-218, bench rig); the
-checking half is 24 rendered at bench time from seeds 111-114 and 119-126 (rover) and 211-214 and 219-226
-(bench). The first eight checking seeds (111-114, 211-214) are also reported alone (`checking_first_eight`):
-they were the whole checking half until 2026-12-25. Each goes through the dense SGBM route (`reconstruct`,
-`segment_rocks`, `refine_rock_tops`, `measure_targets`); targets are matched to truth rocks by labels.png.
+datasets/rendered) and 24 rendered at bench time (seeds 115-118 and 127-134, rover rig; 215-218 and 227-234,
+bench rig; the 16 of 127-134 and 227-234 added 2026-12-25); the checking half is 24 rendered at bench time
+from seeds 111-114 and 119-126 (rover) and 211-214 and 219-226 (bench). The first eight checking seeds
+(111-114, 211-214) are also reported alone (`checking_first_eight`). Each goes through the dense SGBM route
+(`reconstruct`, `segment_rocks`, `refine_rock_tops`, `measure_targets`); targets are matched to truth rocks by
+labels.png.
 
 Truth at the chosen patch. The renderer's rocks are analytic (datasets/scene.py Rock: the surface r(u) u in the
 rock's frame), so the scene is rebuilt from its seed (`build_scene`) and, over the patch's disc (the contact
-diameter, on the measured plane, a 1.5 mm grid), each line along the measured normal is cut with the true
-surface by bisection: the true patch's points, fitted with the same robust plane (`contact.fit_plane`). Figures:
+diameter, on the measured plane, a 1.5 mm grid), each line along the measured normal meets the true surface
+(`_true_patch`: the first crossing coming down the normal): the true patch's points, fitted with the same
+robust plane (`contact.fit_plane`). Figures:
 - normal error: the angle between the measured and the true patch plane's normals (degrees); also against the
   true surface normal at the contact point itself (gradient of |q| - r(q/|q|)) and against the rendered mesh's
   patch (the triangles the images were rendered from, by Open3D ray casting: what the cameras saw);
@@ -42,7 +44,8 @@ ROOT = Path(__file__).resolve().parents[2]
 TUNING = (("rover-stereo-a", 101, 2.3, 10), ("rover-stereo-b", 103, 2.3, 8), ("bench-stereo-a", 201, 1.0, 9),
           ("bench-stereo-b", 202, 1.0, 7))
 # rendered at bench time, (name, seed, reach_m, rocks) by the held-out scenes' rig rule (rocks.held_out_scene)
-TUNING_RENDERED = tuple(held_out_scene(s) for s in (*range(115, 119), *range(215, 219)))
+TUNING_RENDERED = tuple(held_out_scene(s) for s in (*range(115, 119), *range(127, 135), *range(215, 219),
+                                                   *range(227, 235)))
 CHECKING = tuple(held_out_scene(s) for s in (*range(111, 115), *range(119, 127), *range(211, 215), *range(219, 227)))
 FIRST_CHECKING = {held_out_scene(s)[0] for s in (*range(111, 115), *range(211, 215))}
 COVERAGES = (0.5, 0.6, 0.7, 0.8, 0.9)
@@ -74,11 +77,21 @@ def _disc(centre_w, normal, radius, step=0.0015) -> np.ndarray:
     return centre_w + gx[inside][:, None] * e1 + gy[inside][:, None] * e2
 
 
-def _true_patch(rock, centre_w, normal, radius, reach=0.04):
-    """(points (K, 3) world) of the true surface over the disc: bisection along the normal, per grid line."""
+def _true_patch(rock, centre_w, normal, radius, reach=0.04, step=0.001):
+    """(points (K, 3) world) of the true surface over the disc: per grid line along -normal from `reach` above
+    the disc to `reach` below, the first crossing into the rock (what a plate coming down the normal meets),
+    bracketed on `step` samples and bisected. Lines that start inside or never enter are left out.
+
+    Until 2026-12-25 each line was bisected between its two ends, and a line was kept only when the one above
+    was outside and the one below inside: on thin rocks, at rims and over ridges the line below left the rock
+    again, so the truth held only part of the disc (docs/notes/placement.md)."""
     base = _disc(centre_w, normal, radius)
-    low, high = np.full(len(base), -reach), np.full(len(base), reach)
-    valid = (_outside(rock, base + high[:, None] * normal) > 0) & (_outside(rock, base + low[:, None] * normal) < 0)
+    heights = np.arange(reach, -reach - step / 2, -step)
+    outside = np.stack([_outside(rock, base + h * normal) > 0 for h in heights], 1)   # (K, steps)
+    entering = outside[:, :-1] & ~outside[:, 1:]
+    valid = outside[:, 0] & entering.any(axis=1)
+    first = np.argmax(entering, axis=1)
+    high, low = heights[first], heights[first + 1]
     for _ in range(30):
         middle = (low + high) / 2
         out = _outside(rock, base + middle[:, None] * normal) > 0
