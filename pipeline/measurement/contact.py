@@ -194,8 +194,6 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
     points_arm (N, 3) metres; vertical (3,) unit, the local up. Every candidate gets a plain least-squares
     plane; the `refine` best of them by `best_patch`'s order are fitted again robustly. Returns [] when the
     rock has fewer than 10 points."""
-    from scipy.spatial import cKDTree
-
     points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
     points = points[np.isfinite(points).all(axis=1)]
     if len(points) < 10:
@@ -207,15 +205,38 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
     e1, e2 = plane_basis(vertical)
     ab = np.stack([points @ e1, points @ e2], 1)
     ij = np.floor(ab / radius).astype(np.int64)
-    ij -= ij.min(axis=0)
-    _, cell, counts = np.unique(ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1], return_inverse=True,
-                                return_counts=True)
+    low = ij.min(axis=0)
+    ij -= low
+    cell_keys, cell, counts = np.unique(ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1], return_inverse=True,
+                                        return_counts=True)
     cell = cell.reshape(-1)
     cell_ab = np.stack([np.bincount(cell, ab[:, 0]), np.bincount(cell, ab[:, 1])], 1) / counts[:, None]
     cell_height = np.bincount(cell, heights) / counts
     chosen = np.argsort(-cell_height, kind="stable")[:max_candidates]
-    across = cKDTree(ab)
-    near = [np.asarray(n, dtype=np.int64) for n in across.query_ball_point(cell_ab[chosen], radius)]
+    # no KD-tree: a point within `reach` of a position lies within ceil(reach / radius) cells of the position's
+    # own cell, so each query looks at those cells' points only (a tree over a near rock's 30,000 points took
+    # longer to build than all the queries)
+    width = int(ij[:, 1].max()) + 1
+    by_cell = np.argsort(cell, kind="stable")
+    bounds = np.concatenate([[0], np.cumsum(counts)])
+
+    def within(position: np.ndarray, reach: float) -> np.ndarray:
+        """Ascending indices of the points within `reach` of `position` (2,) across the vertical."""
+        home = np.floor(position / radius).astype(np.int64) - low
+        span = math.ceil(reach / radius)
+        rows_ = np.arange(home[0] - span, home[0] + span + 1)
+        cols = np.arange(home[1] - span, home[1] + span + 1)
+        rows_, cols = rows_[rows_ >= 0], cols[(cols >= 0) & (cols < width)]
+        wanted = (rows_[:, None] * width + cols[None, :]).ravel()
+        slot = np.searchsorted(cell_keys, wanted)
+        found = slot[(slot < len(cell_keys)) & (cell_keys[np.minimum(slot, len(cell_keys) - 1)] == wanted)]
+        if not len(found):
+            return np.zeros(0, dtype=np.int64)
+        members = np.concatenate([by_cell[bounds[k]:bounds[k + 1]] for k in found])
+        offsets = ab[members] - position
+        return np.sort(members[offsets[:, 0] ** 2 + offsets[:, 1] ** 2 <= reach * reach])
+
+    near = [within(centre, radius) for centre in cell_ab[chosen]]
     patches = _plain_patches(points, [n for n in near if len(n) >= 6], vertical, radius, top)
     # the few best by the plain fit's figures: the points within the disc on that plane, fitted robustly (a
     # robust fit of every candidate would cost 5x)
@@ -223,8 +244,7 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
     for i in order[:refine]:
         plain = patches[i]
         # a point of the disc on that plane lies within hypot(radius, SLAB_M) of its centre, so across too
-        near = np.asarray(across.query_ball_point([plain.centre @ e1, plain.centre @ e2],
-                                                  math.hypot(radius, SLAB_M)), dtype=np.int64)
+        near = within(np.array([plain.centre @ e1, plain.centre @ e2]), math.hypot(radius, SLAB_M))
         inside = on_disc(points[near] - plain.centre, plain.normal, radius)
         if inside.sum() >= 6:
             patches[i] = _patch(points[near[inside]], vertical, radius, top)
