@@ -236,7 +236,7 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
         offsets = ab[members] - position
         return np.sort(members[offsets[:, 0] ** 2 + offsets[:, 1] ** 2 <= reach * reach])
 
-    near = [within(centre, radius) for centre in cell_ab[chosen]]
+    near = _disc_members(cell_ab[chosen], radius, low, width, cell_keys, by_cell, bounds, ab)
     patches = _plain_patches(points, [n for n in near if len(n) >= 6], vertical, radius, top)
     # the few best by the plain fit's figures: the points within the disc on that plane, fitted robustly (a
     # robust fit of every candidate would cost 5x)
@@ -249,6 +249,34 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
         if inside.sum() >= 6:
             patches[i] = _patch(points[near[inside]], vertical, radius, top)
     return patches
+
+
+def _disc_members(centres: np.ndarray, radius: float, low: np.ndarray, width: int, cell_keys: np.ndarray,
+                  by_cell: np.ndarray, bounds: np.ndarray, ab: np.ndarray) -> list[np.ndarray]:
+    """For each of `centres` (K, 2), the ascending indices of the points `ab` (N, 2) within `radius` of it: the
+    points of the 3 x 3 cells (of side `radius`, keyed row * width + column from `low`) around its own cell,
+    all candidates in one pass (`candidate_patches`' grid: cell_keys sorted, by_cell the points cell by cell,
+    bounds each cell's slice of it)."""
+    home = np.floor(centres / radius).astype(np.int64) - low
+    steps = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)])
+    around = home[:, None, :] + steps[None]                                    # (K, 9, 2)
+    ok = (around[..., 0] >= 0) & (around[..., 1] >= 0) & (around[..., 1] < width)
+    wanted = around[..., 0] * width + around[..., 1]
+    slot = np.minimum(np.searchsorted(cell_keys, wanted), len(cell_keys) - 1)
+    ok &= cell_keys[slot] == wanted
+    owner_of_cell = np.nonzero(ok)[0]
+    cells = slot[ok]
+    lengths = bounds[cells + 1] - bounds[cells]
+    total = int(lengths.sum())
+    ends = np.cumsum(lengths)
+    positions = np.repeat(bounds[cells] - (ends - lengths), lengths) + np.arange(total)
+    members = by_cell[positions]
+    owner = np.repeat(owner_of_cell, lengths)
+    offsets = ab[members] - centres[owner]
+    keep = offsets[:, 0] ** 2 + offsets[:, 1] ** 2 <= radius * radius
+    key = np.sort(owner[keep] * len(ab) + members[keep])   # by candidate, then ascending index
+    owner, members = np.divmod(key, len(ab))
+    return np.split(members, np.searchsorted(owner, np.arange(1, len(centres))))
 
 
 def _plain_patches(points: np.ndarray, members: list[np.ndarray], vertical: np.ndarray, radius: float,
@@ -264,7 +292,9 @@ def _plain_patches(points: np.ndarray, members: list[np.ndarray], vertical: np.n
     owner = np.repeat(np.arange(len(members)), counts)
     P = points[np.concatenate(members)] - origin
     means = np.add.reduceat(P, starts, axis=0) / counts[:, None]
-    second = np.add.reduceat(P[:, :, None] * P[:, None, :], starts, axis=0) / counts[:, None, None]
+    pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))   # the scatter's six distinct products
+    sums = np.add.reduceat(np.stack([P[:, a] * P[:, b] for a, b in pairs], 1), starts, axis=0)
+    second = sums[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3) / counts[:, None, None]
     values, vectors = np.linalg.eigh(second - means[:, :, None] * means[:, None, :])
     normals = vectors[:, :, 0] * np.where(vectors[:, :, 0] @ vertical < 0, -1.0, 1.0)[:, None]
     offsets = P - means[owner]
