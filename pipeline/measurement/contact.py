@@ -354,8 +354,17 @@ def best_patch(patches: list[Patch], instrument: Instrument, min_coverage: float
     best = min(patches, key=lambda p: _rank(p, instrument, min_coverage))
     if points_arm is None or vertical is None:
         return best
-    pooled = pooled_patch(best, patches, points_arm, vertical, instrument, min_coverage)
-    return pooled if noise is None else steadied(pooled, points_arm, vertical, instrument, noise)
+    # pooling and steadying read only points within 2 radii + SLAB_M of the chosen centre (the pooled one
+    # moves by at most a radius, the quadric reaches SUPPORT radii across and 2 SLAB_M along), and they
+    # keep their order: on a near rock this is a few thousand of 30,000, with the same figures
+    points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
+    points = points[np.isfinite(points).all(axis=1)]
+    radius = instrument.contact_diameter_m / 2.0
+    reach = radius + math.hypot(max(SUPPORT, 1.0) * radius, 2 * SLAB_M)
+    offsets = points - best.centre
+    points = points[np.einsum("ij,ij->i", offsets, offsets) <= reach * reach]
+    pooled = pooled_patch(best, patches, points, vertical, instrument, min_coverage)
+    return pooled if noise is None else steadied(pooled, points, vertical, instrument, noise)
 
 
 def pooled_patch(best: Patch, patches: list[Patch], points_arm: np.ndarray, vertical: np.ndarray,
