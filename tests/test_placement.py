@@ -390,3 +390,25 @@ def test_the_plane_fits_median_is_numpys_to_the_bit():
         values = rng.normal(0.0, 0.003, n)
         assert _median(values) == np.median(values)
     assert math.isnan(_median(np.array([])))
+
+
+def test_the_candidates_discs_hold_every_point_within_the_radius_in_index_order():
+    """`_disc_members` against a brute-force search, with centres at cell corners, edges and outside the points."""
+    from pipeline.measurement.contact import _disc_members
+
+    rng = np.random.default_rng(3)
+    radius = 0.0225
+    ab = rng.uniform(-0.1, 0.13, size=(4000, 2))
+    ij = np.floor(ab / radius).astype(np.int64)
+    low = ij.min(axis=0)
+    ij -= low
+    width = int(ij[:, 1].max()) + 1
+    keys, cell, counts = np.unique(ij[:, 0] * width + ij[:, 1], return_inverse=True, return_counts=True)
+    by_cell = np.argsort(cell.reshape(-1), kind="stable")
+    bounds = np.concatenate([[0], np.cumsum(counts)])
+    centres = np.concatenate([rng.uniform(-0.1, 0.13, size=(40, 2)), [[0.0, 0.0], [radius, -radius], [0.3, 0.3]]])
+    found = _disc_members(centres, radius, low, width, keys, by_cell, bounds, ab)
+    for centre, members in zip(centres, found):
+        expected = np.flatnonzero(((ab - centre) ** 2).sum(axis=1) <= radius * radius)
+        assert np.array_equal(members, expected)
+    assert len(found[-1]) == 0
