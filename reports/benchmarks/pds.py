@@ -1,8 +1,9 @@
 """Benchmark "pds": rendered scenes as pinhole pairs and rendered through CAHVOR / CAHVORE models (kind "pds",
 rectified from the models), run end to end; their figures side by side against the same truth.
 
-Tuning half: rover-stereo-a (seed 101), which the test thresholds in tests/test_pds_pairs.py were set on.
-Checking half: rover-stereo-b, bench-stereo-a, bench-stereo-b (the other shipped stereo scenes), and since
+Tuning half: rover-stereo-a (seed 101), which the test thresholds in tests/test_pds_pairs.py were set on, and
+since 2026-12-25 (a later stop) the four scenes of RENDERED_TUNING, rendered at bench time. Checking half:
+rover-stereo-b, bench-stereo-a, bench-stereo-b (the other shipped stereo scenes), and since
 2026-12-25 the eight scenes of RENDERED_CHECKING, rendered at bench time. Per scene and lens: rocks matched to
 truth, median / p90 footprint area error (the size the fuzzy system gets), median distance error, the largest
 TIndex difference from the pinhole pair, whether the truth rocks are ranked in the same order; the
@@ -16,7 +17,8 @@ pinhole pair included (datasets.render.render_scene's noise_seed); `checking_poo
 `checking_shipped_*`: the same over the three shipped checking scenes alone (the checking half before
 2026-12-25, so the record stays comparable). `checking_paired` (and `checking_shipped_paired`): per lens, its
 median and p90 area error pooled over rocks and draws over the grey pair's, with a 95 % bootstrap interval
-over rocks and a verdict on "within 10 %" (`paired_ratio`).
+over rocks and a verdict on "within 10 %" (`paired_ratio`). `tuning_pooled_draws` / `_mean` / `_paired`: the
+same over the tuning half's rocks (what a choice may be made on).
 Record: docs/notes/stereo.md, decision 13, and docs/notes/stereo-pds.md.
 """
 from __future__ import annotations
@@ -35,6 +37,9 @@ NOISE_DRAWS = (None, 1, 2)
 """The sensor-noise draws each version is run with (None: the shipped pair's and the products' own). One
 draw of the grey pinhole pair moved rover-stereo-a's p90 area error from 18.0 to 29.3 % (docs/notes/stereo.md,
 decision 13, 2026-12-25): a lens's figures are compared with the grey pair's over the same number of draws."""
+RENDERED_TUNING = tuple(held_out_scene(s) for s in (515, 516, 615, 616))
+"""Tuning scenes rendered at bench time (added 2026-12-25, a later stop), by the same rule, from seeds used
+nowhere else in the project, chosen before anything ran on them."""
 RENDERED_CHECKING = tuple(held_out_scene(s) for s in (*range(511, 515), *range(611, 615)))
 """Checking scenes rendered at bench time, (name, seed, reach_m, rocks) by rocks.held_out_scene's rig rule
 (5xx the rover rig, 6xx the bench rig), from seeds used nowhere else in the project (added 2026-12-25)."""
@@ -261,18 +266,20 @@ def run() -> dict:
     shipped = Path(__file__).resolve().parents[2] / "datasets" / "rendered"
     figures: dict = {"scenes": {}, "rendered_checking": [dict(zip(("name", "seed", "reach_m", "rocks"), s))
                                                          for s in RENDERED_CHECKING],
-                     "checking_pooled_draws": {}, "checking_shipped_draws": {}}
-    errors: dict = {}
+                     "rendered_tuning": [dict(zip(("name", "seed", "reach_m", "rocks"), s)) for s in RENDERED_TUNING],
+                     "checking_pooled_draws": {}, "checking_shipped_draws": {}, "tuning_pooled_draws": {}}
+    errors: dict = {"checking": {}, "tuning": {}}
     with tempfile.TemporaryDirectory() as work:
         work = Path(work)
-        for name, seed, reach_m, rocks in RENDERED_CHECKING:
+        for name, seed, reach_m, rocks in (*RENDERED_TUNING, *RENDERED_CHECKING):
             render_scene(SceneSpec(name=name, seed=seed, reach_m=reach_m, rocks=rocks), work / "rendered" / name)
         scenes = [(shipped, scene, half) for scene, half in SCENES.items()
                   if (shipped / scene / "dataset.toml").is_file()]
+        scenes += [(work / "rendered", name, "tuning") for name, *_ in RENDERED_TUNING]
         scenes += [(work / "rendered", name, "checking") for name, *_ in RENDERED_CHECKING]
         for draw in NOISE_DRAWS:
             key = "own" if draw is None else f"draw{draw}"
-            checking: dict[str, dict] = {"pinhole": {}, "grey": {}, "cahvor": {}, "cahvore": {}}
+            halves = {half: {"pinhole": {}, "grey": {}, "cahvor": {}, "cahvore": {}} for half in errors}
             for root, scene, half in scenes:
                 folders = _versions(root, scene, work, draw)
                 out = work / f"out-{draw}"
@@ -280,16 +287,18 @@ def run() -> dict:
                 entry, rock_errors = _scene_entry(root, scene, folders, out)
                 if draw is None:
                     figures["scenes"][scene] = {"half": half, **entry}
-                if half == "checking":
-                    for version, values in rock_errors.items():
-                        checking[version].update({(scene, k): e for k, e in values.items()})
-            errors[key] = checking
-            figures["checking_pooled_draws"][key] = pooled({v: list(e.values()) for v, e in checking.items()})
+                for version, values in rock_errors.items():
+                    halves[half][version].update({(scene, k): e for k, e in values.items()})
+            for half, values in halves.items():
+                errors[half][key] = values
+                figures[f"{half}_pooled_draws"][key] = pooled({v: list(e.values()) for v, e in values.items()})
             figures["checking_shipped_draws"][key] = pooled({v: [x for (s, _), x in e.items() if s in SHIPPED_CHECKING]
-                                                             for v, e in checking.items()})
+                                                             for v, e in halves["checking"].items()})
     for half in ("pooled", "shipped"):
         figures[f"checking_{half}_mean"] = mean_of_draws(figures[f"checking_{half}_draws"])
+    figures["tuning_pooled_mean"] = mean_of_draws(figures["tuning_pooled_draws"])
     figures["checking_pooled"] = figures["checking_pooled_draws"]["own"]
-    figures["checking_paired"] = paired_figures(errors)
-    figures["checking_shipped_paired"] = paired_figures(errors, SHIPPED_CHECKING)
+    figures["checking_paired"] = paired_figures(errors["checking"])
+    figures["checking_shipped_paired"] = paired_figures(errors["checking"], SHIPPED_CHECKING)
+    figures["tuning_paired"] = paired_figures(errors["tuning"])
     return figures
