@@ -207,7 +207,8 @@ def test_without_arm_the_mission_default_is_used_and_marked(quick_pairs, tmp_pat
 def test_rendered_pds_pairs_end_to_end_match_the_pinhole_pair(rendered_pairs, tmp_path):
     """The same scene as a pinhole pair and through CAHVOR / CAHVORE models: the same rocks, ranks and TIndex
     (within 3; within 6 for a rock sized nearer its truth than the pinhole pair sized it: through CAHVOR rock 1
-    is 348.8 cm^2, truth 376.4, the pinhole pair's 321.8, and its TIndex 88.2 against 84.7)."""
+    was 348.8 cm^2, truth 376.4, the pinhole pair's 321.8, and its TIndex 88.2 against 84.7, before the
+    rectification resampled with Lanczos; since, 316.3 cm^2 and 83.9)."""
     out = tmp_path / "out"
     pinhole_folder = RENDERED / "rover-stereo-a"
     folders = [rendered_pairs[kind] for kind in ("CAHVOR", "CAHVORE")]
@@ -264,6 +265,24 @@ def test_the_pds_bench_compares_each_lens_with_the_grey_pair_over_the_same_draws
     assert figures["cahvore"]["area_error_median_x_grey"] == pytest.approx(4.0 / 6.0, abs=1e-3)
 
 
+def test_the_pds_benchs_rendered_halves_share_no_seed_with_each_other_or_the_other_scenes():
+    """The tuning and checking scenes rendered at bench time are drawn from seeds no other scene uses: not each
+    other's, not the rocks bench's held-out scenes', not the multiview bench's, not a shipped scene's."""
+    import tomllib
+
+    from reports.benchmarks import multiview, pds, rocks
+
+    tuning, checking = ({seed for _, seed, _, _ in half} for half in (pds.RENDERED_TUNING, pds.RENDERED_CHECKING))
+    assert len(tuning) == len(pds.RENDERED_TUNING) == 4 and len(checking) == len(pds.RENDERED_CHECKING) == 8
+    shipped = {tomllib.loads(path.read_text())["render"]["seed"] for path in RENDERED.glob("*/dataset.toml")}
+    others = {seed for _, seed, _, _ in rocks.HELD_OUT_SCENES} | set(multiview.TUNING_SEEDS) \
+        | set(multiview.CHECKING_SEEDS) | shipped
+    assert not tuning & checking and not (tuning | checking) & others
+    assert {name for name, *_ in pds.RENDERED_TUNING}.isdisjoint(pds.SCENES)
+    for name, seed, reach_m, count in pds.RENDERED_TUNING:   # the rig rule: 5xx the rover's, 6xx the bench's
+        assert (reach_m, count) == ((2.3, 9) if seed // 100 == 5 else (1.0, 8)) and name.endswith(str(seed))
+
+
 def test_the_paired_ratio_to_the_grey_pair_has_a_bootstrap_interval_over_rocks():
     """Synthetic errors whose answer is known: identical errors give x 1 with an interval of width 0, errors
     scaled by 1.5 give x 1.5; a (rock, draw) that one version misses is dropped from both; eight rocks whose
@@ -298,6 +317,24 @@ def test_the_paired_ratio_to_the_grey_pair_has_a_bootstrap_interval_over_rocks()
     alone = paired_figures(errors, {"b"})["cahvor"]                # one rock: no interval
     assert alone["n_rocks"] == 1 and alone["median"] == {"ratio": 1.5, "ci_low": None, "ci_high": None,
                                                           "verdict": "unresolved"}
+
+
+def test_the_rectifications_resampling_keeps_fine_texture_wherever_a_sample_falls():
+    """A texture of 3-6 px periods resampled a fraction p of a pixel off (p = 0.25, 0.5, along rows and along
+    columns) keeps its contrast within 5 % (rectify_models.resample, Lanczos): the blur does not depend on where
+    a map falls between raw pixels. Bilinear kept 0.51 of a 3 px period at p = 0.5 and all of it at p = 0."""
+    from pipeline.reconstruction.rectify_models import resample
+
+    u, v = np.meshgrid(np.arange(64, dtype=np.float32), np.arange(64, dtype=np.float32))
+    for period in (3.0, 4.0, 6.0):
+        for along_rows in (True, False):
+            image = (128 + 100 * np.cos(2 * np.pi * (u if along_rows else v) / period)).astype(np.float32)
+            for p in (0.25, 0.5):
+                maps = (u + p, v) if along_rows else (u, v + p)
+                kept = resample(image, maps)[16:48, 16:48].std() / image[16:48, 16:48].std()
+                assert 0.95 < kept < 1.05, (period, along_rows, p, kept)
+    edge = resample(np.full((16, 16), 200, np.uint8), (u[:16, :16], v[:16, :16]))
+    assert (edge == 200).all()   # taps past the image's edge repeat it: no dark rim
 
 
 def test_the_stretch_for_matching_keeps_the_dark_tail_textured():

@@ -9,7 +9,8 @@ raw image saw, no blank border). A point then lands on the same row in both imag
 d = f * |C_R - C_L| / z - doffs, doffs = cx_R - cx_L (`disparity_offset`; Middlebury's convention, carried as
 `Rectified.doffs`). A right camera toed in is a horizontal shift, which its own cx absorbs; with one cx for
 both the pair had to be magnified instead (f 1056 against 1030 px for the rendered CAHVOR pair). Each raw
-image is resampled into its rectified camera through `remap_maps` (the lens model inverted per pixel).
+image is resampled into its rectified camera through `remap_maps` (the lens model inverted per pixel), with
+`RESAMPLING` (Lanczos, since 2026-12-25: bilinear blurs by how far each map falls between raw pixels).
 
 In the flow images -> reconstruction -> segmentation -> measurement -> TIndex -> reports this is the
 rectification step of a kind "pds" pair; reconstruct.py matches what it returns. Record: docs/notes/stereo.md.
@@ -23,6 +24,23 @@ from datasets.camera_models import CameraModel, linearise, pinhole, remap_maps, 
 from datasets.model import Intrinsics
 from pipeline.errors import PipelineError
 from pipeline.reconstruction.rectify import Rectified
+
+
+RESAMPLING = cv2.INTER_LANCZOS4
+"""The rectification's interpolation. Bilinear weights a sample's neighbours by its fractional position p: at
+p = 0 it copies a pixel, at p = 0.5 it averages two, which halves the contrast of a 3 px period (and, half a
+pixel off in both axes, the noise). A lens model and a turned camera make p vary over the image, and
+differently in the two images at a match, so the matcher saw a blur that changed across the image and between
+the pair. On the pds bench's tuning half (docs/notes/stereo-pds.md, 2026-12-25, a later stop) a pds pair with
+no lens at all, rectified 1.75 % magnified, went from 7.5 to 11.1 % median area error (one draw); Lanczos
+(8 x 8 taps) brought the CAHVOR / CAHVORE versions' p90 from x 1.36 / 1.33 of the grey pinhole pair's to
+x 1.22 / 1.19. It keeps 0.99-1.03 of a 3-6 px period's contrast at every p (bilinear 0.51-1)."""
+
+
+def resample(image: np.ndarray, maps: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """`image` resampled through cv2.remap's `maps` with `RESAMPLING`. The maps lie inside the image (no blank
+    border, `covering_cameras`), so the taps past its edge repeat the edge pixel rather than read black."""
+    return cv2.remap(image, *maps, RESAMPLING, borderMode=cv2.BORDER_REPLICATE)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -149,8 +167,7 @@ def rectify_from_models(left_image: np.ndarray, right_image: np.ndarray, left: C
     rect_left, rect_right, R_rect = rectified_models(left, right, (width, height))
     maps_left = remap_maps(left, rect_left, (width, height), range_m)
     maps_right = remap_maps(right, rect_right, (width, height), range_m)
-    out_left = cv2.remap(left_image, *maps_left, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-    out_right = cv2.remap(right_image, *maps_right, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    out_left, out_right = resample(left_image, maps_left), resample(right_image, maps_right)
     rect = pinhole(rect_left)
     # Raw left pixel -> rectified pixel, fitted over a grid of the exact map (least squares).
     v, u = np.mgrid[0:height:16, 0:width:16]
