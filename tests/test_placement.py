@@ -393,7 +393,8 @@ def test_the_plane_fits_median_is_numpys_to_the_bit():
 
 
 def test_the_candidates_discs_hold_every_point_within_the_radius_in_index_order():
-    """`_disc_members` against a brute-force search, with centres at cell corners, edges and outside the points."""
+    """`_disc_members` against a brute-force search, with centres at cell corners, edges and outside the points,
+    for a reach of one cell and of more than one."""
     from pipeline.measurement.contact import _disc_members
 
     rng = np.random.default_rng(3)
@@ -407,8 +408,10 @@ def test_the_candidates_discs_hold_every_point_within_the_radius_in_index_order(
     by_cell = np.argsort(cell.reshape(-1), kind="stable")
     bounds = np.concatenate([[0], np.cumsum(counts)])
     centres = np.concatenate([rng.uniform(-0.1, 0.13, size=(40, 2)), [[0.0, 0.0], [radius, -radius], [0.3, 0.3]]])
-    found = _disc_members(centres, radius, low, width, keys, by_cell, bounds, ab)
-    for centre, members in zip(centres, found):
-        expected = np.flatnonzero(((ab - centre) ** 2).sum(axis=1) <= radius * radius)
-        assert np.array_equal(members, expected)
-    assert len(found[-1]) == 0
+    grid = (radius, low, width, keys, by_cell, bounds, ab)
+    for reach in (radius, math.hypot(radius, 0.02)):   # the candidates' discs and the refit's wider search
+        found = _disc_members(centres, reach, grid)
+        for centre, members in zip(centres, found):
+            expected = np.flatnonzero(((ab - centre) ** 2).sum(axis=1) <= reach * reach)
+            assert np.array_equal(members, expected)
+        assert len(found[-1]) == 0

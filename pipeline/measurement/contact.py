@@ -207,36 +207,17 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
     ij = np.floor(ab / radius).astype(np.int64)
     low = ij.min(axis=0)
     ij -= low
-    cell_keys, cell, counts = np.unique(ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1], return_inverse=True,
-                                        return_counts=True)
+    width = int(ij[:, 1].max()) + 1
+    cell_keys, cell, counts = np.unique(ij[:, 0] * width + ij[:, 1], return_inverse=True, return_counts=True)
     cell = cell.reshape(-1)
     cell_ab = np.stack([np.bincount(cell, ab[:, 0]), np.bincount(cell, ab[:, 1])], 1) / counts[:, None]
     cell_height = np.bincount(cell, heights) / counts
     chosen = np.argsort(-cell_height, kind="stable")[:max_candidates]
-    # no KD-tree: a point within `reach` of a position lies within ceil(reach / radius) cells of the position's
-    # own cell, so each query looks at those cells' points only (a tree over a near rock's 30,000 points took
-    # longer to build than all the queries)
-    width = int(ij[:, 1].max()) + 1
-    by_cell = np.argsort(cell, kind="stable")
-    bounds = np.concatenate([[0], np.cumsum(counts)])
-
-    def within(position: np.ndarray, reach: float) -> np.ndarray:
-        """Ascending indices of the points within `reach` of `position` (2,) across the vertical."""
-        home = np.floor(position / radius).astype(np.int64) - low
-        span = math.ceil(reach / radius)
-        rows_ = np.arange(home[0] - span, home[0] + span + 1)
-        cols = np.arange(home[1] - span, home[1] + span + 1)
-        rows_, cols = rows_[rows_ >= 0], cols[(cols >= 0) & (cols < width)]
-        wanted = (rows_[:, None] * width + cols[None, :]).ravel()
-        slot = np.searchsorted(cell_keys, wanted)
-        found = slot[(slot < len(cell_keys)) & (cell_keys[np.minimum(slot, len(cell_keys) - 1)] == wanted)]
-        if not len(found):
-            return np.zeros(0, dtype=np.int64)
-        members = np.concatenate([by_cell[bounds[k]:bounds[k + 1]] for k in found])
-        offsets = ab[members] - position
-        return np.sort(members[offsets[:, 0] ** 2 + offsets[:, 1] ** 2 <= reach * reach])
-
-    near = _disc_members(cell_ab[chosen], radius, low, width, cell_keys, by_cell, bounds, ab)
+    # no KD-tree: each disc's points are looked up in the cells around its centre (`_disc_members`; a tree
+    # over a near rock's 30,000 points took longer to build than all the queries)
+    grid = (radius, low, width, cell_keys, np.argsort(cell, kind="stable"), np.concatenate([[0], np.cumsum(counts)]),
+            ab)
+    near = _disc_members(cell_ab[chosen], radius, grid)
     patches = _plain_patches(points, [n for n in near if len(n) >= 6], vertical, radius, top)
     # the few best by the plain fit's figures: the points within the disc on that plane, fitted robustly (a
     # robust fit of every candidate would cost 5x)
@@ -244,22 +225,26 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
     for i in order[:refine]:
         plain = patches[i]
         # a point of the disc on that plane lies within hypot(radius, SLAB_M) of its centre, so across too
-        near = within(np.array([plain.centre @ e1, plain.centre @ e2]), math.hypot(radius, SLAB_M))
+        across = np.array([[plain.centre @ e1, plain.centre @ e2]])
+        near = _disc_members(across, math.hypot(radius, SLAB_M), grid)[0]
         inside = on_disc(points[near] - plain.centre, plain.normal, radius)
         if inside.sum() >= 6:
             patches[i] = _patch(points[near[inside]], vertical, radius, top)
     return patches
 
 
-def _disc_members(centres: np.ndarray, radius: float, low: np.ndarray, width: int, cell_keys: np.ndarray,
-                  by_cell: np.ndarray, bounds: np.ndarray, ab: np.ndarray) -> list[np.ndarray]:
-    """For each of `centres` (K, 2), the ascending indices of the points `ab` (N, 2) within `radius` of it: the
-    points of the 3 x 3 cells (of side `radius`, keyed row * width + column from `low`) around its own cell,
-    all candidates in one pass (`candidate_patches`' grid: cell_keys sorted, by_cell the points cell by cell,
-    bounds each cell's slice of it)."""
-    home = np.floor(centres / radius).astype(np.int64) - low
-    steps = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)])
-    around = home[:, None, :] + steps[None]                                    # (K, 9, 2)
+def _disc_members(centres: np.ndarray, reach: float, grid: tuple) -> list[np.ndarray]:
+    """For each of `centres` (K, 2), the ascending indices of the points within `reach` of it, all in one pass.
+
+    grid: `candidate_patches`' cells, (side m, low (2,), width, cell_keys sorted (row * width + column, counted
+    from low), by_cell (the points' indices cell by cell), bounds (each cell's slice of by_cell), ab (N, 2) the
+    points across the vertical). A point within `reach` lies within ceil(reach / side) cells of the centre's own
+    cell, so only those cells' points are measured."""
+    side, low, width, cell_keys, by_cell, bounds, ab = grid
+    home = np.floor(centres / side).astype(np.int64) - low
+    span = math.ceil(reach / side)
+    steps = np.array([(di, dj) for di in range(-span, span + 1) for dj in range(-span, span + 1)])
+    around = home[:, None, :] + steps[None]                                    # (K, steps, 2)
     ok = (around[..., 0] >= 0) & (around[..., 1] >= 0) & (around[..., 1] < width)
     wanted = around[..., 0] * width + around[..., 1]
     slot = np.minimum(np.searchsorted(cell_keys, wanted), len(cell_keys) - 1)
@@ -273,7 +258,7 @@ def _disc_members(centres: np.ndarray, radius: float, low: np.ndarray, width: in
     members = by_cell[positions]
     owner = np.repeat(owner_of_cell, lengths)
     offsets = ab[members] - centres[owner]
-    keep = offsets[:, 0] ** 2 + offsets[:, 1] ** 2 <= radius * radius
+    keep = offsets[:, 0] ** 2 + offsets[:, 1] ** 2 <= reach * reach
     key = np.sort(owner[keep] * len(ab) + members[keep])   # by candidate, then ascending index
     owner, members = np.divmod(key, len(ab))
     return np.split(members, np.searchsorted(owner, np.arange(1, len(centres))))
@@ -354,9 +339,9 @@ def best_patch(patches: list[Patch], instrument: Instrument, min_coverage: float
     best = min(patches, key=lambda p: _rank(p, instrument, min_coverage))
     if points_arm is None or vertical is None:
         return best
-    # pooling and steadying read only points within 2 radii + SLAB_M of the chosen centre (the pooled one
-    # moves by at most a radius, the quadric reaches SUPPORT radii across and 2 SLAB_M along), and they
-    # keep their order: on a near rock this is a few thousand of 30,000, with the same figures
+    # pooling and steadying read only points within `reach` of the chosen centre (the pooled centre moves by at
+    # most a radius; from it the disc reaches hypot(radius, SLAB_M), the quadric hypot(SUPPORT radii, 2 SLAB_M)),
+    # in their order: on a near rock a few thousand of 30,000, with the same figures
     points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
     points = points[np.isfinite(points).all(axis=1)]
     radius = instrument.contact_diameter_m / 2.0
