@@ -394,24 +394,46 @@ def test_the_plane_fits_median_is_numpys_to_the_bit():
 
 def test_the_candidates_discs_hold_every_point_within_the_radius_in_index_order():
     """`_disc_members` against a brute-force search, with centres at cell corners, edges and outside the points,
-    for a reach of one cell and of more than one."""
-    from pipeline.measurement.contact import _disc_members
+    for a reach of one cell and of more than one; `_cell_grid`'s cells are np.unique's."""
+    from pipeline.measurement.contact import _cell_grid, _disc_members
 
     rng = np.random.default_rng(3)
     radius = 0.0225
     ab = rng.uniform(-0.1, 0.13, size=(4000, 2))
-    ij = np.floor(ab / radius).astype(np.int64)
-    low = ij.min(axis=0)
-    ij -= low
-    width = int(ij[:, 1].max()) + 1
-    keys, cell, counts = np.unique(ij[:, 0] * width + ij[:, 1], return_inverse=True, return_counts=True)
-    by_cell = np.argsort(cell.reshape(-1), kind="stable")
-    bounds = np.concatenate([[0], np.cumsum(counts)])
+    grid = _cell_grid(ab, radius)
+    ij = np.floor(ab / radius).astype(np.int64) - grid.low
+    keys, cell, counts = np.unique(ij[:, 0] * grid.width + ij[:, 1], return_inverse=True, return_counts=True)
+    assert np.array_equal(grid.keys, keys) and np.array_equal(grid.cell, cell.reshape(-1))
+    assert np.array_equal(np.diff(grid.bounds), counts)
+    assert np.array_equal(grid.by_cell, np.argsort(cell.reshape(-1), kind="stable"))
     centres = np.concatenate([rng.uniform(-0.1, 0.13, size=(40, 2)), [[0.0, 0.0], [radius, -radius], [0.3, 0.3]]])
-    grid = (radius, low, width, keys, by_cell, bounds, ab)
     for reach in (radius, math.hypot(radius, 0.02)):   # the candidates' discs and the refit's wider search
         found = _disc_members(centres, reach, grid)
         for centre, members in zip(centres, found):
             expected = np.flatnonzero(((ab - centre) ** 2).sum(axis=1) <= reach * reach)
             assert np.array_equal(members, expected)
         assert len(found[-1]) == 0
+    assert _disc_members(np.zeros((0, 2)), radius, grid) == []
+
+
+def test_the_clearance_cache_measures_a_repeated_capsule_once_and_changes_nothing():
+    """pose_clearance with a cache kept over poses: the same Clearance as without; the instrument's approach,
+    the same in every solution, is searched once (its key is in the cache after the first pose)."""
+    from pipeline.measurement.arm import forward, inverse
+    from pipeline.measurement.clearance import pose_clearance
+    from pipeline.measurement.placement import capsules
+
+    rng = np.random.default_rng(5)
+    rock = _box(rng)
+    overhang = _slab(rng, (0.0, 1.2, GROUND_Z + 0.15 + 0.12), 0.0, half=0.12)
+    scene = SceneCloud.build(np.concatenate([rock, overhang, _ground(rng)]), [(1, rock), (2, overhang)],
+                             radius_m=MSL.reach_m + 0.5)
+    contact, normal = np.array([0.0, 1.2, GROUND_Z + 0.15]), np.array([0.0, 0.0, 1.0])
+    solutions = inverse(MSL, contact, -normal).solutions
+    assert len(solutions) >= 2
+    cache = {}
+    for joints in solutions:
+        parts = capsules(MSL, forward(MSL, joints), contact, normal, INSTRUMENT)
+        assert pose_clearance(scene, parts, cache=cache) == pose_clearance(scene, parts)
+    assert len(cache) < 4 * len(solutions)   # the approach's one entry serves every pose
+    assert sum(key[0] == "instrument" for key in cache) == 1

@@ -132,12 +132,21 @@ def capsule_clearance(scene: SceneCloud, a, b, radius: float, step: float = 0.02
     return float(distance[best]) - radius, int(found[best])
 
 
-def pose_clearance(scene: SceneCloud, capsules: list[tuple], ignore=None) -> Clearance:
+def pose_clearance(scene: SceneCloud, capsules: list[tuple], ignore=None, cache: dict | None = None) -> Clearance:
     """The least clearance over capsules [(part name, a (3,), b (3,), radius m)]; `ignore` (capsule_clearance)
-    applies to the last one (the instrument's approach)."""
+    applies to the last one (the instrument's approach). cache: a dict kept across the poses of one placement
+    (same scene and `ignore`): a capsule met before, the same part with the same ends and radius, is not
+    searched again (the instrument's approach is the same in every inverse-kinematics solution)."""
     best, part_name, point = float("inf"), "", None
     for number, (part, a, b, radius) in enumerate(capsules):
-        value, index = capsule_clearance(scene, a, b, radius, ignore=ignore if number == len(capsules) - 1 else None)
+        key = (part, np.asarray(a, dtype=np.float64).tobytes(), np.asarray(b, dtype=np.float64).tobytes(), radius)
+        if cache is not None and key in cache:
+            value, index = cache[key]
+        else:
+            value, index = capsule_clearance(scene, a, b, radius,
+                                             ignore=ignore if number == len(capsules) - 1 else None)
+            if cache is not None:
+                cache[key] = value, index
         if value < best:
             best, part_name, point = value, part, index
     return Clearance(best, part_name, scene.owner(point) if point is not None else None)

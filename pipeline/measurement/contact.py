@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -137,6 +138,12 @@ def _median(values: np.ndarray) -> float:
     return float((low + high) / 2.0)
 
 
+def finite_rows(points) -> np.ndarray:
+    """The rows (N, 3) float64 of `points` with no NaN or infinity (the array itself when all are finite)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return points if np.isfinite(points).all() else points[np.isfinite(points).all(axis=1)]
+
+
 def tilt_deg(normal: np.ndarray, vertical: np.ndarray) -> float:
     """The angle (degrees) of a unit normal (3,) from the unit local vertical (3,)."""
     return float(np.degrees(np.arccos(np.clip(normal @ vertical, -1.0, 1.0))))
@@ -194,8 +201,7 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
     points_arm (N, 3) metres; vertical (3,) unit, the local up. Every candidate gets a plain least-squares
     plane; the `refine` best of them by `best_patch`'s order are fitted again robustly. Returns [] when the
     rock has fewer than 10 points."""
-    points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
-    points = points[np.isfinite(points).all(axis=1)]
+    points = finite_rows(points_arm)
     if len(points) < 10:
         return []
     vertical = np.asarray(vertical, dtype=np.float64) / np.linalg.norm(vertical)
@@ -203,64 +209,94 @@ def candidate_patches(points_arm: np.ndarray, vertical: np.ndarray, instrument: 
     heights = points @ vertical
     top = float(np.percentile(heights, 99.5))   # the rock's top, not its one highest (noisiest) point
     e1, e2 = plane_basis(vertical)
-    ab = np.stack([points @ e1, points @ e2], 1)
-    ij = np.floor(ab / radius).astype(np.int64)
-    low = ij.min(axis=0)
-    ij -= low
-    width = int(ij[:, 1].max()) + 1
-    cell_keys, cell, counts = np.unique(ij[:, 0] * width + ij[:, 1], return_inverse=True, return_counts=True)
-    cell = cell.reshape(-1)
-    cell_ab = np.stack([np.bincount(cell, ab[:, 0]), np.bincount(cell, ab[:, 1])], 1) / counts[:, None]
+    grid = _cell_grid(np.stack([points @ e1, points @ e2], 1), radius)
+    cell, counts = grid.cell, np.diff(grid.bounds)
+    cell_ab = np.stack([np.bincount(cell, grid.ab[:, 0]), np.bincount(cell, grid.ab[:, 1])], 1) / counts[:, None]
     cell_height = np.bincount(cell, heights) / counts
     chosen = np.argsort(-cell_height, kind="stable")[:max_candidates]
-    # no KD-tree: each disc's points are looked up in the cells around its centre (`_disc_members`; a tree
-    # over a near rock's 30,000 points took longer to build than all the queries)
-    grid = (radius, low, width, cell_keys, np.argsort(cell, kind="stable"), np.concatenate([[0], np.cumsum(counts)]),
-            ab)
     near = _disc_members(cell_ab[chosen], radius, grid)
     patches = _plain_patches(points, [n for n in near if len(n) >= 6], vertical, radius, top)
     # the few best by the plain fit's figures: the points within the disc on that plane, fitted robustly (a
-    # robust fit of every candidate would cost 5x)
-    order = sorted(range(len(patches)), key=lambda i: _rank(patches[i], instrument, min_coverage))
-    for i in order[:refine]:
+    # robust fit of every candidate would cost 5x); a point of the disc on that plane lies within
+    # hypot(radius, SLAB_M) of its centre, so across too
+    order = sorted(range(len(patches)), key=lambda i: _rank(patches[i], instrument, min_coverage))[:refine]
+    across = np.array([[patches[i].centre @ e1, patches[i].centre @ e2] for i in order]).reshape(-1, 2)
+    for i, near in zip(order, _disc_members(across, math.hypot(radius, SLAB_M), grid)):
         plain = patches[i]
-        # a point of the disc on that plane lies within hypot(radius, SLAB_M) of its centre, so across too
-        across = np.array([[plain.centre @ e1, plain.centre @ e2]])
-        near = _disc_members(across, math.hypot(radius, SLAB_M), grid)[0]
         inside = on_disc(points[near] - plain.centre, plain.normal, radius)
         if inside.sum() >= 6:
             patches[i] = _patch(points[near[inside]], vertical, radius, top)
     return patches
 
 
-def _disc_members(centres: np.ndarray, reach: float, grid: tuple) -> list[np.ndarray]:
+class _Grid(NamedTuple):
+    """Points (N, 2) across the vertical binned on square cells (`_cell_grid`), for `_disc_members`."""
+
+    side: float
+    """The cells' side, m."""
+    low: np.ndarray
+    """(2,) the lowest cell's (row, column); rows and columns below are counted from it."""
+    width: int
+    """Columns: a cell's key is row * width + column."""
+    keys: np.ndarray
+    """(C,) the held cells' keys, ascending."""
+    cell: np.ndarray
+    """(N,) each point's cell (an index into keys)."""
+    by_cell: np.ndarray
+    """(N,) the points' indices cell by cell (ascending within a cell); cell c's are by_cell[bounds[c]:bounds[c + 1]]."""
+    bounds: np.ndarray
+    ab: np.ndarray
+    """(N, 2) the points, m."""
+    a: np.ndarray
+    """(N,) ab[by_cell, 0], contiguous: a disc search reads its cells' points without gathering rows."""
+    b: np.ndarray
+
+
+def _cell_grid(ab: np.ndarray, side: float) -> _Grid:
+    """The points ab (N, 2) m on cells of `side` m (one stable sort: np.unique's keys, inverse and counts)."""
+    ij = np.floor(ab / side).astype(np.int64)
+    low = ij.min(axis=0)
+    ij -= low
+    width = int(ij[:, 1].max()) + 1
+    flat = ij[:, 0] * width + ij[:, 1]
+    by_cell = np.argsort(flat, kind="stable")
+    ordered = flat[by_cell]
+    first = np.concatenate([[True], ordered[1:] != ordered[:-1]])
+    cell = np.empty(len(flat), dtype=np.int64)
+    cell[by_cell] = np.cumsum(first) - 1
+    starts = np.flatnonzero(first)
+    return _Grid(side, low, width, ordered[starts], cell, by_cell, np.append(starts, len(flat)), ab,
+                 np.ascontiguousarray(ab[by_cell, 0]), np.ascontiguousarray(ab[by_cell, 1]))
+
+
+def _disc_members(centres: np.ndarray, reach: float, grid: _Grid) -> list[np.ndarray]:
     """For each of `centres` (K, 2), the ascending indices of the points within `reach` of it, all in one pass.
 
-    grid: `candidate_patches`' cells, (side m, low (2,), width, cell_keys sorted (row * width + column, counted
-    from low), by_cell (the points' indices cell by cell), bounds (each cell's slice of by_cell), ab (N, 2) the
-    points across the vertical). A point within `reach` lies within ceil(reach / side) cells of the centre's own
-    cell, so only those cells' points are measured."""
-    side, low, width, cell_keys, by_cell, bounds, ab = grid
-    home = np.floor(centres / side).astype(np.int64) - low
-    span = math.ceil(reach / side)
+    A point within `reach` lies within ceil(reach / side) cells of the centre's own cell, so only those cells'
+    points are measured (no KD-tree: a tree over a near rock's 30,000 points took longer to build than all the
+    queries)."""
+    if not len(centres):
+        return []
+    home = np.floor(centres / grid.side).astype(np.int64) - grid.low
+    span = math.ceil(reach / grid.side)
     steps = np.array([(di, dj) for di in range(-span, span + 1) for dj in range(-span, span + 1)])
     around = home[:, None, :] + steps[None]                                    # (K, steps, 2)
-    ok = (around[..., 0] >= 0) & (around[..., 1] >= 0) & (around[..., 1] < width)
-    wanted = around[..., 0] * width + around[..., 1]
-    slot = np.minimum(np.searchsorted(cell_keys, wanted), len(cell_keys) - 1)
-    ok &= cell_keys[slot] == wanted
+    ok = (around[..., 0] >= 0) & (around[..., 1] >= 0) & (around[..., 1] < grid.width)
+    wanted = around[..., 0] * grid.width + around[..., 1]
+    slot = np.minimum(np.searchsorted(grid.keys, wanted), len(grid.keys) - 1)
+    ok &= grid.keys[slot] == wanted
     owner_of_cell = np.nonzero(ok)[0]
     cells = slot[ok]
-    lengths = bounds[cells + 1] - bounds[cells]
-    total = int(lengths.sum())
+    lengths = grid.bounds[cells + 1] - grid.bounds[cells]
     ends = np.cumsum(lengths)
-    positions = np.repeat(bounds[cells] - (ends - lengths), lengths) + np.arange(total)
-    members = by_cell[positions]
+    positions = np.repeat(grid.bounds[cells] - (ends - lengths), lengths) + np.arange(ends[-1] if len(ends) else 0)
     owner = np.repeat(owner_of_cell, lengths)
-    offsets = ab[members] - centres[owner]
-    keep = offsets[:, 0] ** 2 + offsets[:, 1] ** 2 <= reach * reach
-    key = np.sort(owner[keep] * len(ab) + members[keep])   # by candidate, then ascending index
-    owner, members = np.divmod(key, len(ab))
+    da = grid.a[positions] - np.repeat(centres[owner_of_cell, 0], lengths)
+    db = grid.b[positions] - np.repeat(centres[owner_of_cell, 1], lengths)
+    keep = da * da + db * db <= reach * reach
+    n = len(grid.ab)
+    key = np.sort(owner[keep] * n + grid.by_cell[positions[keep]])   # by candidate, then ascending index
+    owner, members = np.divmod(key, n)
     return np.split(members, np.searchsorted(owner, np.arange(1, len(centres))))
 
 
@@ -282,13 +318,16 @@ def _plain_patches(points: np.ndarray, members: list[np.ndarray], vertical: np.n
     second = sums[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3) / counts[:, None, None]
     values, vectors = np.linalg.eigh(second - means[:, :, None] * means[:, None, :])
     normals = vectors[:, :, 0] * np.where(vectors[:, :, 0] @ vertical < 0, -1.0, 1.0)[:, None]
-    offsets = P - means[owner]
-    residuals = np.einsum("ij,ij->i", offsets, normals[owner])
+    def each(values):   # a candidate's row for each of its points (np.repeat: a fancy index took 3x as long)
+        return np.repeat(values, counts, axis=0)
+
+    offsets = P - each(means)
+    residuals = np.einsum("ij,ij->i", offsets, each(normals))
     largest = np.maximum.reduceat(np.abs(residuals), starts)
-    bases = np.array([np.concatenate(plane_basis(n)) for n in normals])
+    bases = each(np.array([np.concatenate(plane_basis(n)) for n in normals]))
     cell = radius / 4.0
-    i = np.floor(np.einsum("ij,ij->i", offsets, bases[owner, :3]) / cell).astype(np.int64) + 4
-    j = np.floor(np.einsum("ij,ij->i", offsets, bases[owner, 3:]) / cell).astype(np.int64) + 4
+    i = np.floor(np.einsum("ij,ij->i", offsets, bases[:, :3]) / cell).astype(np.int64) + 4
+    j = np.floor(np.einsum("ij,ij->i", offsets, bases[:, 3:]) / cell).astype(np.int64) + 4
     inside = (i >= 0) & (i < 8) & (j >= 0) & (j < 8)
     held = np.zeros(len(members) * 64, dtype=bool)
     held[owner[inside] * 64 + i[inside] * 8 + j[inside]] = True
@@ -342,8 +381,7 @@ def best_patch(patches: list[Patch], instrument: Instrument, min_coverage: float
     # pooling and steadying read only points within `reach` of the chosen centre (the pooled centre moves by at
     # most a radius; from it the disc reaches hypot(radius, SLAB_M), the quadric hypot(SUPPORT radii, 2 SLAB_M)),
     # in their order: on a near rock a few thousand of 30,000, with the same figures
-    points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
-    points = points[np.isfinite(points).all(axis=1)]
+    points = finite_rows(points_arm)
     radius = instrument.contact_diameter_m / 2.0
     reach = radius + math.hypot(max(SUPPORT, 1.0) * radius, 2 * SLAB_M)
     offsets = points - best.centre
@@ -374,8 +412,7 @@ def pooled_patch(best: Patch, patches: list[Patch], points_arm: np.ndarray, vert
     normal = weights @ np.array([p.normal for p in group])
     normal /= np.linalg.norm(normal)
     centre = weights @ np.array([p.centre for p in group]) / weights.sum()
-    points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
-    offsets = points[np.isfinite(points).all(axis=1)] - centre
+    offsets = finite_rows(points_arm) - centre
     inside = on_disc(offsets, normal, radius)
     if inside.sum() < 6:
         return best
@@ -400,8 +437,7 @@ def steadied(patch: Patch, points_arm: np.ndarray, vertical: np.ndarray, instrum
     (`StereoNoise.along_mm`) exceeds NOISE_FLOOR_MM: near, where the noise is small, the pooled plane is as
     good and sees less of the rock's shoulders. Centre, roughness and coverage unchanged."""
     radius = instrument.contact_diameter_m / 2.0
-    points = np.asarray(points_arm, dtype=np.float64).reshape(-1, 3)
-    points = points[np.isfinite(points).all(axis=1)]
+    points = finite_rows(points_arm)
     offsets = points - patch.centre
     if noise.along_mm(points[on_disc(offsets, patch.normal, radius)], patch.normal) <= NOISE_FLOOR_MM:
         return patch

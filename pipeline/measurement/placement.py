@@ -107,11 +107,11 @@ def place(points_arm: np.ndarray, vertical: np.ndarray, model: ArmModel, instrum
         across = np.linalg.norm(offsets - height[:, None] * patch.normal, axis=1)
         return (height < STANDOFF_M) & (across <= plate)
 
-    best = None
+    best, measured = None, {}
     for joints in ik.solutions:
         pose = forward(model, joints)
         clearance = pose_clearance(cloud, capsules(model, pose, patch.centre, patch.normal, instrument),
-                                   ignore=under_the_plate)
+                                   ignore=under_the_plate, cache=measured)
         if best is None or clearance.clearance_m > best[0].clearance_m:
             best = (clearance, joints, pose)
     clearance, joints, pose = best
