@@ -50,6 +50,17 @@ def _rotation(axis: np.ndarray, degrees: float) -> np.ndarray:
     return rotation
 
 
+def right_turned(R_left: np.ndarray) -> np.ndarray:
+    """The right camera's rotation (3, 3; rover from camera; x right, y down, z along the axis) turned by
+    RIGHT_TURN_DEG from the left's: toe-in, the axis turned toward the left camera (-x), so the two axes meet
+    in front of the pair; then roll about the axis and pitch about x.
+
+    Until 2026-12-25 the yaw turned the axis toward +x, away from the left camera (a toe-out), so the band of
+    the left image the right camera cannot see was wider than the rig meant (docs/notes/stereo-pds.md)."""
+    yaw, roll, pitch = RIGHT_TURN_DEG
+    return R_left @ _rotation([0, 1, 0], -yaw) @ _rotation([0, 0, 1], roll) @ _rotation([1, 0, 0], pitch)
+
+
 def _cahv(C: np.ndarray, R_rover_from_camera: np.ndarray, K: np.ndarray) -> CameraModel:
     x, y, z = R_rover_from_camera.T
     return CameraModel("CAHV", C=C, A=z, H=K[0, 0] * x + K[0, 2] * z, V=K[1, 1] * y + K[1, 2] * z,
@@ -176,8 +187,7 @@ def pds_pair_from_rendered(source: str | Path, out: str | Path,
     R_left, C_left = T_rover_from_left[:3, :3], T_rover_from_left[:3, 3]
     C_right = C_left + dataset.baseline_m * R_left[:, 0]
     pinholes = {"LEFT": _cahv(C_left, R_left, K), "RIGHT": _cahv(C_right, R_left, K)}
-    yaw, roll, pitch = RIGHT_TURN_DEG
-    R_right = R_left @ _rotation([0, 1, 0], yaw) @ _rotation([0, 0, 1], roll) @ _rotation([1, 0, 0], pitch)
+    R_right = right_turned(R_left)
     models = {"LEFT": _lens(pinholes["LEFT"], kind), "RIGHT": _lens(_cahv(C_right, R_right, K), kind)}
     scene = _scene_of(dataset)
     T_world_from_rover = np.linalg.inv(scene.T_arm_from_world) @ np.linalg.inv(T_rover_from_arm)

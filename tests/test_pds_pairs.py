@@ -3,6 +3,7 @@ checks (datasets/pds_dataset.py), rendered PDS pairs with truth (datasets/render
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from dataclasses import replace
 from pathlib import Path
@@ -392,3 +393,16 @@ def test_the_pds_bench_counts_gross_disparity_errors_on_the_truths_ground_and_ro
     figures = gross_errors(disparity.astype(np.float32), true, labels)
     assert figures == {"ground_gross_pct": 25.0, "ground_estimated_pct": 100.0,
                        "rocks_gross_pct": 25.0, "rocks_estimated_pct": 50.0}
+
+
+def test_the_rendered_right_camera_toes_in():
+    """`right_turned`: the right camera's axis turns toward the left camera (its change has a negative part along
+    the baseline, +x), so the two axes, 0.42 m apart, meet in front of the pair at about b / tan(yaw)."""
+    from datasets.render_pds import RIGHT_TURN_DEG, right_turned
+
+    R_left = np.eye(3)
+    axis = right_turned(R_left)[:, 2]
+    assert axis[0] < 0
+    # the left axis (0, 0, t) and the right one from (0.42, 0, 0) come nearest at t = 0.42 / tan(yaw)
+    meet = 0.42 * axis[2] / -axis[0]
+    assert meet == pytest.approx(0.42 / math.tan(math.radians(RIGHT_TURN_DEG[0])), rel=0.01)
