@@ -97,9 +97,10 @@ def test_views_behind_carve_the_over_completed_back_to_the_true_extent():
 
 def test_views_that_see_the_whole_rock_or_nothing_change_nothing():
     """Views of the uncut hemisphere (its back is really there), or one view alone (MIN_VIEWS = 2), or views
-    that measured nothing, leave the completed footprint as it is."""
+    that measured nothing, leave the completed footprint as it is: a multi-view set's completion (the circle
+    and the tangent mirror averaged) where no view sees past anything."""
     points = _visible_points()
-    completed = cloud_size(points, FLAT, camera_arm_m=CAMERA)
+    completed = cloud_size(points, FLAT, camera_arm_m=CAMERA, views_free=lambda q: np.zeros(len(q), dtype=int))
     whole = [_depth_map(_behind(offset), None) for offset in (-0.15, 0.15)]
     lone = [_depth_map(_behind(0.0), CUT)]
     blank = [ViewDepth("blank", v.K, v.T_view_from_camera, np.full_like(v.depth, np.nan), 1.0) for v in whole]

@@ -31,9 +31,10 @@ for it):
    inside the footprint take the nearest cell's height, and the solid between the ground and that surface is
    integrated (horizontal centroid weighted by column height, vertical centroid = sum(h^2/2) / sum(h)).
 
-On a multi-view set the other views' depth maps also carve the back's feet and move them out to the hidden
-side those views saw (`views_free`, `views_seen`; hidden_views.py). Without a camera position
-(`camera_arm_m=None`) nothing is completed.
+On a multi-view set each slice's run is the mean of that circle's and the tangent mirror's (`_mirror_run`: the
+front profile mirrored to touch the grazing ray; docs/notes/multiview.md), and the other views' depth maps carve
+the feet and move them out to the hidden side they saw (`views_free`, `views_seen`; hidden_views.py). Without a
+camera position (`camera_arm_m=None`) nothing is completed.
 """
 from __future__ import annotations
 
@@ -105,8 +106,36 @@ def _mirror_about_ridge(ab: np.ndarray, view: np.ndarray, h: np.ndarray, slices:
     return (mirrored_s[:, None] * view + t[near][:, None] * across), h[near]
 
 
+def _circle_run(top: float, s_t: float, h_t: float, theta: float) -> float:
+    """The grazing circle's run (metres, along the view, may be < 0) beyond the grazing point T = (s_t, h_t): the
+    circle tangent to the ray (depression theta, radians) at T whose top is level with the slice's top (`top`,
+    metres above the ground), ended where it turns vertical or meets the ground (`_hidden_back`)."""
+    rho = max(top - h_t, 0.0) / (1.0 - math.cos(theta))
+    centre_s, centre_h = s_t - rho * math.sin(theta), h_t - rho * math.cos(theta)
+    if centre_h >= 0:
+        return centre_s + rho - s_t
+    return centre_s + math.sqrt(max(rho**2 - centre_h**2, 0.0)) - s_t
+
+
+def _mirror_run(s: np.ndarray, h: np.ndarray, s_t: float, h_t: float, theta: float) -> float:
+    """The tangent mirror's run (metres along the view) beyond the grazing point T = (s_t, h_t) of one slice.
+
+    s, h: (N,) the slice's visible points, along the view and above the ground (metres); theta: the grazing ray's
+    depression (radians). The slice's profile is mirrored about the vertical line s0 farthest along the view at
+    which the mirror image stays under the grazing ray (the line through T at slope theta: no view of the
+    reference sees rock above it) and so touches it: s0 = min_i (s_t + s_i + (h_t - h_i) / tan theta) / 2. The
+    back's foot is then the mirror of the front-most point, 2 s0 - min s. Exact for any ellipsoid with a vertical
+    axis, buried or not, flat or tall: each vertical section is an ellipse symmetric about a vertical line,
+    tangent to the ray at T. Unlike the circle it does not read T's place along the ray, which noise moves
+    (a slide of e along the ray moves the circle's foot by about 3 e at 25-30 degrees); it reads the front,
+    which faces the camera, and the ray's line. Wrong where the back is not the front's mirror (cut or tilted
+    rocks): `_hidden_back` averages it with the circle on multi-view sets."""
+    s0 = float(np.min(s_t + s + (h_t - h) / math.tan(theta))) / 2.0
+    return 2.0 * s0 - float(np.min(s)) - s_t
+
+
 def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h: float, view: np.ndarray,
-                 slices: int = 16, min_points: int = 5, carve=None) -> np.ndarray:
+                 slices: int = 16, min_points: int = 5, carve=None, mirror: bool = False) -> np.ndarray:
     """The foot of the hidden back flank: one point (2,) in the local ground plane's coordinates per slice along
     the viewing direction; (K, 2), empty (0, 2) when nothing can be said.
 
@@ -123,6 +152,8 @@ def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h:
     for a dome flatter than a sphere, whose top is curved less than its flank (docs/notes/sizing.md). `carve`
     (multi-view sets): (feet (K, 2) of T as (s, t), runs (K,), view, across, heights of T (K,)) -> runs (K,),
     shortened where other views see free space (`hidden_views.carve_runs`); None: the runs as completed.
+    `mirror` (multi-view sets): each run is the mean of the circle's and the tangent mirror's (`_mirror_run`),
+    capped the same way; False: the circle alone (stereo pairs).
     """
     s, t, across, index = _slices_along_view(ab, view, slices)
     camera_s, camera_t = float(camera_ab @ view), float(camera_ab @ across)
@@ -138,12 +169,9 @@ def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h:
         theta = math.atan2(camera_h - h_t, math.hypot(s_t - camera_s, t[last] - camera_t))
         if theta < math.radians(2.0):  # a camera level with the rock sees nothing of its back
             continue
-        rho = max(top - h_t, 0.0) / (1.0 - math.cos(theta))
-        centre_s, centre_h = s_t - rho * math.sin(theta), h_t - rho * math.cos(theta)
-        if centre_h >= 0:
-            run = centre_s + rho - s_t
-        else:
-            run = centre_s + math.sqrt(max(rho**2 - centre_h**2, 0.0)) - s_t
+        run = _circle_run(top, s_t, h_t, theta)
+        if mirror:
+            run = 0.5 * (run + _mirror_run(s[members], h[members], s_t, h_t, theta))
         run = min(max(run, 0.0), h_t / math.tan(theta))
         feet.append((s_t, t[last]))
         runs.append(run)
@@ -159,7 +187,7 @@ def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h:
 
 def _back_feet(ab, h, camera_ab, camera_h, view, plane, views_free, views_seen) -> np.ndarray:
     """`_hidden_back`'s feet (K, 2), carved by `views_free` and moved out to `views_seen` when they are given
-    (multi-view sets, hidden_views.py). plane: (origin (3,), frame (2, 3), normal (3,)) of the local ground, so
+    (multi-view sets, hidden_views.py; their runs also average in the tangent mirror). plane: (origin (3,), frame (2, 3), normal (3,)) of the local ground, so
     ground coordinates and heights can be lifted back to the points' frame for the other views' tests."""
     if views_free is None and views_seen is None:
         return _hidden_back(ab, h, camera_ab, camera_h, view)
@@ -170,7 +198,7 @@ def _back_feet(ab, h, camera_ab, camera_h, view, plane, views_free, views_seen) 
         def carve(feet, runs, along, across, heights_t):
             """`_hidden_back`'s carve hook: hidden_views.carve_runs with this rock's plane and views."""
             return carve_runs(feet, runs, along, across, lift, views_free, heights_t)
-    feet = _hidden_back(ab, h, camera_ab, camera_h, view, carve=carve)
+    feet = _hidden_back(ab, h, camera_ab, camera_h, view, carve=carve, mirror=True)
     if views_seen is not None and len(views_seen) and len(feet):
         seen_ab = (np.asarray(views_seen, dtype=np.float64).reshape(-1, 3) - origin) @ frame.T
         feet = extend_feet(feet, view, seen_ab, ab)

@@ -21,7 +21,8 @@ them in the arm frame. For a point, view v's pixel depth d against the point's d
   raw union of such points widened every rock (docs/notes/multiview.md).
 
 Without view depths (a stereo pair) nothing here runs and `cloud_size` is unchanged. The constants were set on
-the tuning seeds 401, 403, 405, 407; figures and what was tried: docs/notes/multiview.md (2026-12-24).
+the tuning seeds 401, 403, 405, 407 (MIN_HEIGHT_M again with 423, 425, 427, 429); figures and what was tried:
+docs/notes/multiview.md (2026-12-24, 2026-12-25).
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ MIN_VIEWS = 2
 FOOT_HEIGHT_M = 0.015
 STEPS = 16
 HIDDEN_M = 0.02
-MIN_HEIGHT_M = 0.015
+MIN_HEIGHT_M = 0.025  # 1.5 cm until 2026-12-25: lower points were mostly the pairs' noise at the rock's base
 EXTEND_PERCENTILE = 90.0
 EXTEND_MIN_POINTS = 10
 STRIDE = 2

@@ -14,7 +14,8 @@ read the wall clock by). SfM runs twice per set: `sfm_repeat_identical` says whe
 poses and measurements.
 
 The seeds are CHECKING_SEEDS, never used for tuning; the fusion's settings (401, 403) and the hidden back's
-constants (pipeline/segmentation/hidden_views.py; 401, 403, 405, 407) were chosen on TUNING_SEEDS
+constants (pipeline/segmentation/hidden_views.py; 401, 403, 405, 407; the tangent mirror and MIN_HEIGHT_M also
+on 423, 425, 427, 429) were chosen on TUNING_SEEDS
 (docs/notes/multiview.md). "pooled" is over all checking sets' rocks; "pooled_first_three" over those of
 FIRST_CHECKING_SEEDS alone, the checking half until 2026-12-25, to compare with the earlier records. Each
 pooled footprint median and p90 has a 95 % bootstrap interval over the rocks (`bootstrap_interval`), and
@@ -34,7 +35,7 @@ import numpy as np
 
 from reports.study.stats import interval_of, verdict
 
-TUNING_SEEDS = (401, 403, 405, 407)
+TUNING_SEEDS = (401, 403, 405, 407, 423, 425, 427, 429)  # 423-429 added on 2026-12-25
 FIRST_CHECKING_SEEDS = (402, 404, 406)  # the checking half until 2026-12-25
 CHECKING_SEEDS = FIRST_CHECKING_SEEDS + (408, 410, 412)
 VIEWS = 13
