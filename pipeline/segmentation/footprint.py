@@ -127,8 +127,8 @@ def _mirror_run(s: np.ndarray, h: np.ndarray, s_t: float, h_t: float, theta: flo
     back's foot is then the mirror of the front-most point, 2 s0 - min s. Exact for any ellipsoid with a vertical
     axis, buried or not, flat or tall: each vertical section is an ellipse symmetric about a vertical line,
     tangent to the ray at T. Unlike the circle it does not read T's place along the ray, which noise moves
-    (a slide of e along the ray moves the circle's foot by about 3 e at 25-30 degrees); it reads the front,
-    which faces the camera, and the ray's line. Wrong where the back is not the front's mirror (cut or tilted
+    (a slide of e along the ray moves a sphere's circle foot by 2.7-3.5 e at 30-25 degrees); it reads the
+    front, which faces the camera, and the ray's line. Wrong where the back is not the front's mirror (cut or tilted
     rocks): `_hidden_back` averages it with the circle on multi-view sets."""
     s0 = float(np.min(s_t + s + (h_t - h) / math.tan(theta))) / 2.0
     return 2.0 * s0 - float(np.min(s)) - s_t
