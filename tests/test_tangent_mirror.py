@@ -1,5 +1,5 @@
 """The tangent mirror of a rock's hidden back (pipeline/segmentation/footprint.py, `_mirror_run`), which multi-view
-sets average with the grazing circle (docs/notes/multiview.md, 2026-12-25)."""
+sets average with the grazing circle (docs/notes/multiview-tail.md)."""
 from __future__ import annotations
 
 import math

@@ -32,7 +32,7 @@ for it):
    integrated (horizontal centroid weighted by column height, vertical centroid = sum(h^2/2) / sum(h)).
 
 On a multi-view set each slice's run is the mean of that circle's and the tangent mirror's (`_mirror_run`: the
-front profile mirrored to touch the grazing ray; docs/notes/multiview.md), and the other views' depth maps carve
+front profile mirrored to touch the grazing ray; docs/notes/multiview-tail.md), and the other views' depth maps carve
 the feet and move them out to the hidden side they saw (`views_free`, `views_seen`; hidden_views.py). Without a
 camera position (`camera_arm_m=None`) nothing is completed.
 """
@@ -187,8 +187,9 @@ def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h:
 
 def _back_feet(ab, h, camera_ab, camera_h, view, plane, views_free, views_seen) -> np.ndarray:
     """`_hidden_back`'s feet (K, 2), carved by `views_free` and moved out to `views_seen` when they are given
-    (multi-view sets, hidden_views.py; their runs also average in the tangent mirror). plane: (origin (3,), frame (2, 3), normal (3,)) of the local ground, so
-    ground coordinates and heights can be lifted back to the points' frame for the other views' tests."""
+    (multi-view sets, hidden_views.py; their runs also average in the tangent mirror). plane: (origin (3,),
+    frame (2, 3), normal (3,)) of the local ground, so ground coordinates and heights can be lifted back to the
+    points' frame for the other views' tests."""
     if views_free is None and views_seen is None:
         return _hidden_back(ab, h, camera_ab, camera_h, view)
     origin, frame, _ = plane

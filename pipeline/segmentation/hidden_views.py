@@ -22,7 +22,7 @@ them in the arm frame. For a point, view v's pixel depth d against the point's d
 
 Without view depths (a stereo pair) nothing here runs and `cloud_size` is unchanged. The constants were set on
 the tuning seeds 401, 403, 405, 407 (MIN_HEIGHT_M again with 423, 425, 427, 429); figures and what was tried:
-docs/notes/multiview.md (2026-12-24, 2026-12-25).
+docs/notes/multiview.md (2026-12-24), multiview-tail.md (2026-12-25).
 """
 from __future__ import annotations
 
