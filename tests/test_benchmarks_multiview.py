@@ -11,6 +11,28 @@ def test_checking_seeds_keep_the_first_three_and_never_meet_the_tuning_seeds():
     assert multiview.CHECKING_SEEDS[:3] == multiview.FIRST_CHECKING_SEEDS == (402, 404, 406)
     assert not set(multiview.CHECKING_SEEDS) & set(multiview.TUNING_SEEDS)
     assert len(set(multiview.CHECKING_SEEDS)) == len(multiview.CHECKING_SEEDS)
+    assert multiview.CHECKING_SEEDS[:6] == multiview.FIRST_SIX_CHECKING_SEEDS == (402, 404, 406, 408, 410, 412)
+    assert len(multiview.CHECKING_SEEDS) == 12
+
+
+def test_the_checking_seeds_added_on_2026_12_25_meet_no_other_bench_s_scene():
+    """430-440 even: no seed of the rocks, uncertainty, placement or pds benches' rendered scenes, nor of a shipped
+    scene. 412, of the six before them, is also a held-out stereo scene's (rocks, uncertainty tuning): kept."""
+    import tomllib
+    from pathlib import Path
+
+    from reports.benchmarks import pds, placement, rocks, uncertainty
+
+    rendered = Path(__file__).resolve().parents[1] / "datasets" / "rendered"
+    shipped = {tomllib.loads(path.read_text())["render"]["seed"] for path in rendered.glob("*/dataset.toml")}
+    others = ({seed for _, seed, _, _ in (*rocks.HELD_OUT_SCENES, *placement.TUNING_RENDERED, *placement.CHECKING,
+                                          *pds.RENDERED_TUNING, *pds.RENDERED_CHECKING)}
+              | set(uncertainty.TUNING_SEEDS) | set(uncertainty.CHECKING_SEEDS) | shipped)
+    assert shipped and 414 in others and 416 in others
+    added = set(multiview.CHECKING_SEEDS) - set(multiview.FIRST_SIX_CHECKING_SEEDS)
+    assert added == {430, 432, 434, 436, 438, 440}
+    assert not added & others and not added & set(multiview.TUNING_SEEDS)
+    assert set(multiview.CHECKING_SEEDS) & others == {412}
 
 
 def test_identical_values_give_a_zero_width_interval():

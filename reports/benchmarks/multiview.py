@@ -15,11 +15,13 @@ poses and measurements.
 
 The seeds are CHECKING_SEEDS, never used for tuning; the fusion's settings (401, 403) and the hidden back's
 constants (pipeline/segmentation/hidden_views.py; 401, 403, 405, 407; the tangent mirror and MIN_HEIGHT_M also
-on 423, 425, 427, 429) were chosen on TUNING_SEEDS
-(docs/notes/multiview.md). "pooled" is over all checking sets' rocks; "pooled_first_three" over those of
-FIRST_CHECKING_SEEDS alone, the checking half until 2026-12-25, to compare with the earlier records. Each
-pooled footprint median and p90 has a 95 % bootstrap interval over the rocks (`bootstrap_interval`), and
-each of issue 25's footprint limits (FOOTPRINT_TARGETS) a verdict from it (`verdict`): met, not met or
+on 423, 425, 427, 429) were chosen on TUNING_SEEDS (docs/notes/multiview.md). The checking half is twelve sets:
+402, 404, 406 (FIRST_CHECKING_SEEDS, the half until 2026-12-25), then 408, 410, 412 (FIRST_SIX_CHECKING_SEEDS,
+issue 25's first checking run), then 430, 432, 434, 436, 438, 440 (added to narrow the intervals). "pooled" is
+over all checking sets' rocks; "pooled_first_three" and "pooled_first_six" over those of the first three and
+first six sets alone, to compare with the earlier records. Each pooled footprint median and p90 has a 95 %
+bootstrap interval over the rocks (`bootstrap_interval`), and each of issue 25's footprint limits
+(FOOTPRINT_TARGETS) a verdict from it (`verdict`): met, not met or
 unresolved. Measures the reconstruction stage of the flow (images -> reconstruction ->
 segmentation -> measurement -> TIndex -> reports) for multi-view sets. Figures: docs/results.md.
 """
@@ -37,7 +39,10 @@ from reports.study.stats import interval_of, verdict
 
 TUNING_SEEDS = (401, 403, 405, 407, 423, 425, 427, 429)  # 423-429 added on 2026-12-25
 FIRST_CHECKING_SEEDS = (402, 404, 406)  # the checking half until 2026-12-25
-CHECKING_SEEDS = FIRST_CHECKING_SEEDS + (408, 410, 412)
+FIRST_SIX_CHECKING_SEEDS = FIRST_CHECKING_SEEDS + (408, 410, 412)  # issue 25's first checking run
+# 430-440 even added on 2026-12-25 (issue 25): seeds no other scene uses (414-420 are the rocks and
+# uncertainty benches' held-out scenes')
+CHECKING_SEEDS = FIRST_SIX_CHECKING_SEEDS + (430, 432, 434, 436, 438, 440)
 VIEWS = 13
 # issue 25's limits on the footprint |error| in per cent: route -> statistic -> limit
 FOOTPRINT_TARGETS = {"known_poses": {"median": 6.0, "p90": 15.0}, "sfm": {"median": 8.0}}
@@ -184,7 +189,8 @@ def run(checking_seeds=CHECKING_SEEDS) -> dict:
     figures: dict = {"cpu_count": os.cpu_count(), "load_average_1min_start": os.getloadavg()[0],
                      "views": VIEWS, "tuning_seeds": list(TUNING_SEEDS),
                      "checking_seeds": list(checking_seeds),
-                     "first_checking_seeds": list(FIRST_CHECKING_SEEDS), "scenes": {}}
+                     "first_checking_seeds": list(FIRST_CHECKING_SEEDS),
+                     "first_six_checking_seeds": list(FIRST_SIX_CHECKING_SEEDS), "scenes": {}}
     per_route: dict[str, list] = {"known_poses": [], "sfm": [], "reference_pair_stereo": []}
     with tempfile.TemporaryDirectory() as work:
         for seed in checking_seeds:
@@ -210,9 +216,9 @@ def run(checking_seeds=CHECKING_SEEDS) -> dict:
             entry["sfm_poses"] = pose_errors(known)
             figures["scenes"][f"multiview-{seed}"] = entry
     figures["pooled"] = {route: _pool(results, route) for route, results in per_route.items()}
-    first = [i for i, seed in enumerate(checking_seeds) if seed in FIRST_CHECKING_SEEDS]
-    if first and len(first) < len(checking_seeds):
-        figures["pooled_first_three"] = {route: _pool([results[i] for i in first], route)
-                                         for route, results in per_route.items()}
+    for key, earlier in (("pooled_first_three", FIRST_CHECKING_SEEDS), ("pooled_first_six", FIRST_SIX_CHECKING_SEEDS)):
+        first = [i for i, seed in enumerate(checking_seeds) if seed in earlier]
+        if first and len(first) < len(checking_seeds):
+            figures[key] = {route: _pool([results[i] for i in first], route) for route, results in per_route.items()}
     figures["load_average_1min"] = os.getloadavg()[0]
     return figures
