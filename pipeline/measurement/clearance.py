@@ -139,13 +139,14 @@ def pose_clearance(scene: SceneCloud, capsules: list[tuple], ignore=None, cache:
     searched again (the instrument's approach is the same in every inverse-kinematics solution)."""
     best, part_name, point = float("inf"), "", None
     for number, (part, a, b, radius) in enumerate(capsules):
-        key = (part, np.asarray(a, dtype=np.float64).tobytes(), np.asarray(b, dtype=np.float64).tobytes(), radius)
-        if cache is not None and key in cache:
+        key = None if cache is None else (part, np.asarray(a, dtype=np.float64).tobytes(),
+                                          np.asarray(b, dtype=np.float64).tobytes(), radius)
+        if key is not None and key in cache:
             value, index = cache[key]
         else:
             value, index = capsule_clearance(scene, a, b, radius,
                                              ignore=ignore if number == len(capsules) - 1 else None)
-            if cache is not None:
+            if key is not None:
                 cache[key] = value, index
         if value < best:
             best, part_name, point = value, part, index

@@ -250,6 +250,7 @@ class _Grid(NamedTuple):
     a: np.ndarray
     """(N,) ab[by_cell, 0], contiguous: a disc search reads its cells' points without gathering rows."""
     b: np.ndarray
+    """(N,) ab[by_cell, 1], contiguous."""
 
 
 def _cell_grid(ab: np.ndarray, side: float) -> _Grid:
@@ -310,7 +311,11 @@ def _plain_patches(points: np.ndarray, members: list[np.ndarray], vertical: np.n
     origin = points.mean(axis=0)   # centred first: the second moments keep their precision
     counts = np.array([len(m) for m in members])
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    owner = np.repeat(np.arange(len(members)), counts)
+
+    def each(rows):   # a candidate's row for each of its points (np.repeat: a fancy index took 3x as long)
+        return np.repeat(rows, counts, axis=0)
+
+    owner = each(np.arange(len(members)))
     P = points[np.concatenate(members)] - origin
     means = np.add.reduceat(P, starts, axis=0) / counts[:, None]
     pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))   # the scatter's six distinct products
@@ -318,9 +323,6 @@ def _plain_patches(points: np.ndarray, members: list[np.ndarray], vertical: np.n
     second = sums[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3) / counts[:, None, None]
     values, vectors = np.linalg.eigh(second - means[:, :, None] * means[:, None, :])
     normals = vectors[:, :, 0] * np.where(vectors[:, :, 0] @ vertical < 0, -1.0, 1.0)[:, None]
-    def each(values):   # a candidate's row for each of its points (np.repeat: a fancy index took 3x as long)
-        return np.repeat(values, counts, axis=0)
-
     offsets = P - each(means)
     residuals = np.einsum("ij,ij->i", offsets, each(normals))
     largest = np.maximum.reduceat(np.abs(residuals), starts)
