@@ -229,45 +229,26 @@ def five_point_size(mask: np.ndarray, rec, *, window: int = 9, min_score: float 
                     bbox: tuple[int, int, int, int] | None = None) -> FivePointSize:
     """The five-point size and centroid of one rock (the module docstring gives the method).
 
-    Parameters
-    ----------
-    mask : ndarray of bool, shape (H, W)
-        The rock's pixels in the rectified left image `rec.left`.
-    rec : Reconstruction
-        Read: `left`, `right`, `intrinsics`, `baseline_m`, `doffs`, and for the default search range `dataset`
-        and `T_arm_from_camera`; never `disparity` nor `points_camera`.
-    window : int, optional
-        Side of the square ZNCC patch, pixels.
-    min_score : float, optional
-        The lowest ZNCC peak taken as a match (`MIN_ZNCC_SCORE`, 0.8, shared with the re-match under the rock
-        tops, `pipeline.segmentation.silhouette`).
-    inset_fraction : float or sequence of 4 floats, optional
-        For P1..P4, the fraction of the way towards C0 that the matched pixel is moved in (at least
-        window//2 + 1 px, at most 40 % of the way).
-    blur_sigma : float, optional
-        Sigma (pixels) of the Gaussian both images are smoothed with before matching; 0: none.
-    rock_depth_fraction : float, optional
-        P1..P4 are searched within +-this fraction of C0's depth (`rock_disparity_window`): a rock is much
-        shallower than its range.
-    disparity_search : (float, float), optional
-        The disparity range (lo, hi), pixels, C0 is searched over; None: `search_range(rec)`.
-    bbox : (int, int, int, int), optional
-        (row0, row1, col0, col1) known to hold the whole mask, so the mask is scanned only there (a speed-up for
-        full-image masks; the result is the same).
+    mask: (H, W) bool, the rock's pixels in the rectified left image `rec.left`. rec: a Reconstruction, of
+    which `left`, `right`, `intrinsics`, `baseline_m`, `doffs` are read, and for the default search range
+    `dataset` and `T_arm_from_camera`; never `disparity` nor `points_camera`.
 
-    Returns
-    -------
-    FivePointSize
-        points_px (5, 2): P1, P2, P3, P4, C0 (u, v) in the left image; points_camera (5, 3): triangulated,
-        left-camera frame (x right, y down, z ahead), metres, NaN where the match failed; length_cm = |P4 - P3|,
-        width_cm = |P1 - P2|, size_cm2 = length_cm x width_cm (NaN when one of P1..P4 failed); centroid_camera_m:
-        the triangulated C0; disparities (5,), pixels; matched_px (5, 2): the pixels matched (P1..P4 inset);
-        five_points: the Figure 2 construction.
+    Keywords: `window`, the side (px) of the square ZNCC patch. `min_score`, the lowest ZNCC peak taken as a
+    match (`MIN_ZNCC_SCORE`, 0.8, shared with the re-match under the rock tops,
+    `pipeline.segmentation.silhouette`). `inset_fraction` (one float or four, for P1..P4), the fraction of the
+    way towards C0 that the matched pixel is moved in (at least window//2 + 1 px, at most 40 % of the way).
+    `blur_sigma`, the Gaussian (px) both images are smoothed with before matching (0: none).
+    `rock_depth_fraction`: P1..P4 are searched within +- this fraction of C0's depth
+    (`rock_disparity_window`), since a rock is much shallower than its range. `disparity_search`, the range
+    (lo, hi) px C0 is searched over (None: `search_range(rec)`). `bbox`, (row0, row1, col0, col1) known to hold
+    the whole mask, so only that box is scanned (a speed-up; the same result).
 
-    Raises
-    ------
-    ValueError
-        When `rec` has no right image or baseline, or the mask is empty.
+    Returns a FivePointSize: points_px (5, 2), P1, P2, P3, P4, C0 (u, v) in the left image; points_camera
+    (5, 3), triangulated in the left-camera frame (x right, y down, z ahead), metres, NaN where the match
+    failed; length_cm = |P4 - P3|, width_cm = |P1 - P2|, size_cm2 = length_cm x width_cm (NaN when one of
+    P1..P4 failed); centroid_camera_m, the triangulated C0; disparities (5,), px; matched_px (5, 2), the pixels
+    matched (P1..P4 inset); five_points, the Figure 2 construction. Raises ValueError when `rec` has no right
+    image or baseline, or the mask is empty.
     """
     if rec.right is None or not rec.baseline_m:
         raise ValueError("the five-point method needs a rectified stereo pair (right image and baseline)")

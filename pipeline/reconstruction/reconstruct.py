@@ -36,43 +36,26 @@ def _rigid(R: np.ndarray) -> np.ndarray:
 def reconstruct(dataset: Dataset, progress: Callable[[str], None] | None = None) -> Reconstruction:
     """Reconstruct one dataset: its disparity and metric 3-D points in the reference (left) camera.
 
-    Parameters
-    ----------
-    dataset : datasets.Dataset
-        A loaded dataset (`datasets.load`). kind "stereo": a left and a right image, rectified already, or
-        with a calibration file, or raw (`rectified = false`, nominal fx, cx, cy and baseline_m). kind
-        "colmap": two or more views, with a COLMAP model of their poses or without (structure from motion).
-    progress : callable, optional
-        Called with a short message (str) as each step starts; None is silent.
+    dataset: a loaded `datasets.Dataset`. kind "stereo": a left and a right image, rectified already, or with
+    a calibration file, or raw (`rectified = false`, nominal fx, cx, cy and baseline_m); kind "pds": two PDS3
+    products rectified from their camera models; kind "colmap": two or more views, with a COLMAP model of their
+    poses or without (structure from motion). progress: called with a short message as each step starts (None:
+    silent). The disparity search range of a pair comes from the dataset's [stereo] section, else from the arm
+    geometry (`disparity_range`); depth is z = fx * baseline_m / (d + doffs).
 
-    Returns
-    -------
-    Reconstruction
-        `left`: uint8 RGB (H, W, 3), the reference image as matched (rectified, if rectified here; for a
-        multi-view set the reference view rectified with its partner). `disparity`: float32 (H, W), px,
-        NaN where there is no estimate. `points_camera`: float32 (H, W, 3), metres, in the `left` camera
-        frame (x right, y down, z forward). `T_arm_from_camera`: 4x4 from that frame to the arm frame, the
-        rectification rotation folded in; None without an [arm] section. `left_from_dataset_H` maps the
-        dataset's left-image pixels to `left` pixels. `approximate` is True when the geometry rests on
-        nominal parameters (a raw pair). `notes`: what was done, in words, for results.json.
+    Returns a Reconstruction. `left`: uint8 RGB (H, W, 3), the reference image as matched (rectified, if
+    rectified here; for a multi-view set the reference view rectified with its partner). `disparity`: float32
+    (H, W), px, NaN where there is no estimate. `points_camera`: float32 (H, W, 3), metres, in the `left`
+    camera frame (x right, y down, z forward). `T_arm_from_camera`: 4x4 from that frame to the arm frame, the
+    rectification rotation folded in; None without an [arm] section. `left_from_dataset_H` maps the dataset's
+    left-image pixels to `left` pixels. `approximate`: the geometry rests on nominal parameters (a raw pair).
+    `notes`: what was done, in words, for results.json.
 
-    Raises
-    ------
-    PipelineError
-        The input cannot be reconstructed: an unknown kind, no left or right image named, a pair of two
-        sizes, no camera parameters, a calibration made for another image size, too few feature matches
-        to rectify a raw pair, views that structure from motion cannot register; the message names the
-        file or field.
-    DatasetError
-        An image file is missing or cannot be decoded.
+    Raises PipelineError when the input cannot be reconstructed (an unknown kind, no left or right image named,
+    a pair of two sizes, no camera parameters, a calibration made for another image size, too few feature
+    matches to rectify a raw pair, views that structure from motion cannot register; the message names the
+    file or field), DatasetError when an image file is missing or cannot be decoded.
 
-    Notes
-    -----
-    The disparity search range of a pair comes from the dataset's [stereo] section, else from the arm
-    geometry (`disparity_range`). Depth is z = fx * baseline_m / (d + doffs).
-
-    Examples
-    --------
     >>> rec = reconstruct(datasets.load(folder), progress=print)
     >>> rec.points_arm()[v, u]          # metres in the arm frame at pixel (u, v) of rec.left
     """

@@ -263,60 +263,32 @@ def compute_disparity_detailed(left: np.ndarray, right: np.ndarray, min_disparit
     """Dense disparity of a rectified pair, with its confidence and which pixels were measured.
 
     The whole method of this module (steps 1-6 of the module docstring); `compute_disparity` returns the
-    disparity alone.
+    disparity alone. left, right: a rectified pair of one size, uint8 RGB (H, W, 3) or grey (H, W): a point at
+    pixel (u, v) of `left` lies at (u - d, v) of `right`, d its disparity. The search range is d in
+    min_disparity .. min_disparity + num_disparities (px; num_disparities > 0, rounded up to a multiple of 16).
 
-    Parameters
-    ----------
-    left, right : ndarray
-        A rectified pair of one size, uint8 RGB (H, W, 3) or grey (H, W): a point at pixel (u, v) of `left`
-        lies at (u - d, v) of `right`, d its disparity.
-    min_disparity, num_disparities : int
-        The search range in px, d in min_disparity .. min_disparity + num_disparities; num_disparities must
-        be positive and is rounded up to a multiple of 16.
-    block_size : int
-        SGBM's block side, px (odd). P1 and P2 are 8 and 32 x the block area times the channels.
-    lr_tolerance : float
-        Largest disagreement of the left and the right matcher, px, for a disparity to count as measured.
-    wls_lambda, wls_sigma : float
-        Smoothness and colour sensitivity (lambda, sigmaColor) of cv2.ximgproc's WLS filter, which fills holes.
-    speckle_fraction : float
-        Largest island removed as a speckle, as a fraction of the image's pixels (100 px per 350 000).
-    fill : bool
-        True: fill the holes that evidence surrounds from the WLS filter. False: measurements only.
-    max_hole_fraction, max_fill_fraction : float
-        A hole of at most `max_hole_fraction` of the image's pixels is filled whole; a larger one only within
-        `max_fill_fraction` x the image width (px) of a measurement.
-    uniqueness : int
-        SGBM's uniquenessRatio, percent; 0 turns the check off.
-    min_texture : float
-        No measurement where the grey level's standard deviation (0..255) over a (block_size + 2)^2 window is
-        below this; 0 turns the test off.
-    full_resolution_levels : int
-        A wider range is first searched at half resolution, then at full resolution over the disparities
-        found (step 6); where those span more than NARROWED_MAX_LEVELS, the near field keeps the
-        half-resolution match and only the first FULL_RESOLUTION_LEVELS_FINE disparities are matched at full
-        resolution. Images under 64 px on a side are always matched at one scale.
-    subpixel : {"parabola", "equiangular"}
-        SGBM's own parabola (the default) or `equiangular_subpixel` (step 3 says why it is not the default).
+    Keywords: `block_size`, SGBM's block side (px, odd; P1, P2 = 8, 32 x block area x channels).
+    `lr_tolerance`, the largest left-right disagreement (px) of a measured disparity. `wls_lambda`,
+    `wls_sigma`: lambda and sigmaColor of cv2.ximgproc's WLS filter, which fills holes. `speckle_fraction`: the
+    largest island removed as a speckle, as a share of the image's pixels. `fill`: fill the holes evidence
+    surrounds from the WLS filter (False: measurements only); a hole of at most `max_hole_fraction` of the
+    pixels is filled whole, a larger one only within `max_fill_fraction` x the image width of a measurement.
+    `uniqueness`: SGBM's uniquenessRatio, percent (0: off). `min_texture`: no measurement where the grey
+    level's standard deviation (0..255) over a (block_size + 2)^2 window is below it (0: off).
+    `full_resolution_levels`: a wider range is first searched at half resolution, then at full resolution
+    over the disparities found (step 6); where those span more than NARROWED_MAX_LEVELS, the near field keeps
+    the half-resolution match and only the first FULL_RESOLUTION_LEVELS_FINE disparities are matched at full
+    resolution (images under 64 px a side: one scale). `subpixel`: "parabola" (SGBM's own, the default) or
+    "equiangular" (`equiangular_subpixel`; step 3 says why it is not the default).
 
-    Returns
-    -------
-    StereoResult
-        `disparity` float32 (H, W), px of the left image, NaN where there is no estimate; `confidence`
-        float32 (H, W) in 0..1, > 0.5 measured, <= 0.5 filled; `measured` bool (H, W), left-right consistent;
-        `notes`, the share filled and any narrowing of the search, in words (they go to results.json).
+    Returns a StereoResult: `disparity` float32 (H, W), px of the left image, NaN where there is no estimate;
+    `confidence` float32 (H, W) in 0..1, > 0.5 measured, <= 0.5 filled; `measured` bool (H, W), left-right
+    consistent; `notes`, the share filled and any narrowing of the search (for results.json). Raises
+    PipelineError when an image is missing, the two differ in shape or are under 8 x 8 px, `num_disparities`
+    is not positive, or `subpixel` is neither value.
 
-    Raises
-    ------
-    PipelineError
-        An image is missing, the two differ in shape or are smaller than 8 x 8 px, `num_disparities` is not
-        positive, or `subpixel` is neither value.
-
-    Examples
-    --------
     >>> result = compute_disparity_detailed(left, right, 0, 128)
     >>> depth_m = fx * baseline_m / (result.disparity + doffs)   # rectified here: Rectified.doffs
-    >>> measured_only = np.where(result.measured, result.disparity, np.nan)
     """
     _check_pair(left, right)
     if subpixel not in ("equiangular", "parabola"):

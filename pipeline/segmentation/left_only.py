@@ -150,40 +150,25 @@ def find_left_only_rocks(rec, ground, rock_masks: list[np.ndarray], heights: np.
                          notes: list[str] | None = None, hardware: np.ndarray | None = None) -> list[LeftOnlyRock]:
     """Find the rocks in the band the right camera does not see, by colour (the steps: module docstring).
 
-    Parameters
-    ----------
-    rec : Reconstruction
-        Needs `left`, `right` and `disparity` (a matcher's: an exact disparity has no band); `intrinsics` and,
-        unless `camera_frame`, `T_arm_from_camera` for the ray to the ground.
-    ground : GroundModel
-        The ground of `segment_rocks`, in the segmentation's frame; extended into the band for the foot point.
-    rock_masks : list of (H, W) bool
-        The rocks `segment_rocks` kept, in `rec.left`. Without any, no colour model: returns [].
-    heights : (H, W) float
-        Height above the ground of each pixel in m, NaN where none was measured.
-    camera_frame : bool
-        True when the segmentation is in the camera frame (no arm): then `distance_cm` is NaN.
-    low_threshold_m, min_pixels, min_size_m, max_range_m
-        `segment_rocks`'s own: a pixel at most `low_threshold_m` high is ground; a blob needs `min_pixels`
-        pixels, a width of `min_size_m` (m) and a foot within `max_range_m` (m: horizontal range from the arm's
-        origin, or |foot| in the camera frame; None: no limit).
-    min_separation : float
-        The gate: the share of held-back rock and of ground pixels each model pair must tell right.
-    min_log_ratio : float
-        A pixel is rock-like where log p(rock) - log p(ground) exceeds this.
-    max_samples : int
-        Colour samples per class, split in half between fitting and the gate.
-    seed : int
-        Seeds the sampling and OpenCV's RNG (EM starts from k-means), so results repeat.
-    notes : list of str, optional
-        Appended to: the gate's refusal with its figures, or how many rocks were found.
-    hardware : (H, W) bool, optional
-        The rover's own hardware, never searched (`pixels.hardware_pixels`); None: read from `rec`'s dataset.
+    rec: a Reconstruction with `left`, `right` and `disparity` (a matcher's: an exact disparity has no band),
+    `intrinsics` and, unless `camera_frame`, `T_arm_from_camera` for the ray to the ground. ground: the
+    GroundModel of `segment_rocks`, in the segmentation's frame, extended into the band for the foot point.
+    rock_masks: the (H, W) bool masks `segment_rocks` kept (none: no colour model, returns []). heights: (H, W)
+    float, m above the ground, NaN where none was measured. camera_frame: the segmentation is in the camera
+    frame (no arm); `distance_cm` is then NaN.
 
-    Returns
-    -------
-    list of LeftOnlyRock
-        Numbered 1..n in raster order of their masks' first pixels; [] when nothing is looked for or found.
+    Keywords: `low_threshold_m`, `min_pixels`, `min_size_m`, `max_range_m` are `segment_rocks`'s own (a pixel
+    at most `low_threshold_m` high is ground; a blob needs `min_pixels` pixels, a width of `min_size_m` m and a
+    foot within `max_range_m` m of the arm's origin horizontally, or |foot| in the camera frame; None: no
+    limit). `min_separation`: the gate, the share of held-back rock and of ground pixels each model pair must
+    tell right. `min_log_ratio`: a pixel is rock-like where log p(rock) - log p(ground) exceeds it.
+    `max_samples`: colour samples per class, half to fit and half for the gate. `seed`: seeds the sampling and
+    OpenCV's RNG (EM starts from k-means), so results repeat. `notes`: appended to (the gate's refusal with its
+    figures, or how many rocks were found). `hardware`: (H, W) bool, the rover's own pixels, never searched
+    (`pixels.hardware_pixels`; None: read from `rec`'s dataset).
+
+    Returns the LeftOnlyRocks, numbered 1..n in raster order of their masks' first pixels; [] when nothing is
+    looked for or found.
     """
     import cv2
     from scipy.ndimage import binary_fill_holes

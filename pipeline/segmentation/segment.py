@@ -184,65 +184,35 @@ def segment_rocks(
     look_outside_right_view: bool = True,
     seed: int = 0,
 ) -> Segmentation:
-    """Find the ground and every rock standing on it (the recipe: the module docstring). Heights are above the
-    local ground; each height and jump threshold grows with the pixel's depth noise sigma_z = z^2 sigma_d / (f B).
+    """Find the ground and every rock standing on it (the recipe: the module docstring). rec: one scene's
+    Reconstruction (left image, disparity, a 3-D point per pixel; the arm frame when it has an [arm]). Heights
+    are above the local ground (m); each height and jump threshold grows with the pixel's depth noise
+    sigma_z = z^2 sigma_d / (f B), sigma_d = `disparity_noise_px` (0: exact disparity, no noise terms, no merge).
 
-    Parameters
-    ----------
-    rec : Reconstruction
-        One scene: left image, disparity, a 3-D point per pixel; the arm frame when it has an [arm].
-    height_threshold_m : float
-        A rock core stands higher than max(this, 3 sigma_z); half of it is the ground fit's final trim.
-    low_threshold_m : float
-        A rock's base grows into pixels higher than max(this, 1.5 sigma_z); GrabCut never adds pixels this low.
-    disparity_noise_px : float
-        sigma_d, the disparity noise (px) behind sigma_z (0: exact disparity, no noise terms, no merge).
-    max_height_threshold_m : float
-        Pixels where 3 sigma_z exceeds this are too coarse to tell rock from ground, and are ignored.
-    max_range_m : float or None
-        Points farther than this horizontally from the arm origin (camera, without [arm]) are ignored.
-        None: 2 x the arm's reach, or no limit without an [arm].
-    ransac_threshold_m : float
-        Inlier distance of the RANSAC ground plane, and the band the local fit starts from.
-    ground_degree, ground_cell_m : int, float
-        Degree of the polynomial over the plane (0: the plane alone, no grid either); the cell of the grid of
-        local median heights over it (coarsened beyond `ground.MAX_GROUND_CELLS`; 0: no grid).
-    jump_m, jump_relative : float
-        4-neighbours whose depths differ by over max(`jump_m`, `jump_relative` z, 4 sigma_z) are not connected.
-    prominence_m : float
-        The height sweep splits a region where it falls apart into parts standing this much above the level.
-    noise_merge_sigmas : float
-        Touching rocks merge where the lower stands less than this x sigma_z above their highest pass; 0: never.
-    min_pixels : int
-        Smallest rock mask, and smallest part of a height split or notch cut.
-    min_size_m : float
-        Smallest rock: the longer side of the footprint its target will report (`footprint.cloud_size`); 0: off.
-    min_height_ratio : float
-        A region lower than this x its horizontal extent is a terrain swell, not a rock.
-    min_measured_fraction : float
-        A region with a smaller share of measured (not filled) disparities is an occlusion fill, not a rock.
-    ledge_drop_m, max_ledge_fraction : float
-        A region with over this share of its 7 px ring (usable pixels) measured this far below the ground is a ledge.
-    grow_px : int
-        How far (px, 4-neighbour steps) a core may grow into its base.
-    find_slabs : bool
-        Also take slabs too low for a core, by the step at their edge (`slabs.py`); no swell test for them.
-    ignore_outside_right : bool
-        Ignore pixels whose match lies outside the right image; False for an exact disparity.
-    refine_with_image, split_at_notches : bool
-        Snap each mask to the image's colour edges (GrabCut); cut a mask in two where its outline pinches between
-        two convex parts (a rock leaning on another).
-    main_cluster_only, look_outside_right_view : bool
-        A rock's points are its mask's largest 3-D DBSCAN cluster (False: all); look for rocks only the left camera
-        sees, by colour (`left_only.py`; only with `ignore_outside_right`).
-    seed : int
-        Seeds the ground's sample and RANSAC, and the left-only colour models.
+    Keywords (metres unless said). A core stands higher than max(`height_threshold_m`, 3 sigma_z) (half of it is
+    the ground fit's final trim); a base grows up to `grow_px` px into pixels higher than max(`low_threshold_m`,
+    1.5 sigma_z), and GrabCut never adds pixels that low. Ignored: pixels where 3 sigma_z exceeds
+    `max_height_threshold_m`, points farther than `max_range_m` horizontally from the arm origin (the camera
+    without [arm]; None: 2 x the reach, or no limit), and with `ignore_outside_right` (False for an exact
+    disparity) pixels whose match lies outside the right image. Ground: a RANSAC plane of inlier distance
+    `ransac_threshold_m`, a polynomial of `ground_degree` over it (0: the plane alone) and a grid of local
+    median heights of `ground_cell_m` cells (coarsened beyond `ground.MAX_GROUND_CELLS`; 0: no grid).
+    4-neighbours whose depths differ by over max(`jump_m`, `jump_relative` z, 4 sigma_z) are not connected. The
+    height sweep splits where a region falls apart into parts `prominence_m` above the level; touching rocks
+    merge where the lower stands under `noise_merge_sigmas` x sigma_z above their highest pass (0: never).
+    `min_pixels`: the smallest mask and part of a split or notch cut; `min_size_m`: the smallest rock, the
+    longer side of the footprint its target will report (0: off); `min_height_ratio`: lower than this x its
+    extent is a terrain swell; `min_measured_fraction`: with fewer measured (not filled) disparities, an
+    occlusion fill; `ledge_drop_m`, `max_ledge_fraction`: over this share of its 7 px ring measured this far
+    below the ground is a ledge. `find_slabs`: also take slabs too low for a core, by their edge (`slabs.py`).
+    `refine_with_image`: snap masks to colour edges (GrabCut); `split_at_notches`: cut where the outline pinches
+    between two convex parts; `main_cluster_only`: a rock's points are its mask's largest DBSCAN cluster;
+    `look_outside_right_view`: look for rocks only the left camera sees (`left_only.py`). `seed` seeds the
+    ground's sample, RANSAC and the left-only colour models.
 
-    Returns
-    -------
-    Segmentation
-        Ground, rocks (ids 1..n in raster order of each mask's first pixel), notes, heights map, left-only rocks.
-        No rocks (a note says why) with under 100 usable points, or a dominant plane over 30 deg from +Z (arm frame).
+    Returns a Segmentation: ground, rocks (ids 1..n in raster order of each mask's first pixel), notes, heights
+    map, left-only rocks; no rocks (a note says why) with under 100 usable points, or a dominant plane over
+    30 deg from +Z (arm frame).
     """
     notes: list[str] = []
     camera_frame = rec.T_arm_from_camera is None
