@@ -106,6 +106,22 @@ def test_the_size_floor_is_judged_on_the_footprint_the_target_reports():
     assert 5.0 <= reported.length_cm <= 100 * truth[3]["length_m"]
 
 
+def test_a_rock_under_the_size_floor_is_kept_when_seen_with_many_pixels():
+    """A 3.4 cm pebble 2.5 cm high, close to the camera: under the 5 cm floor, but its cluster holds over
+    `small_rock_pixels` (400) pixels, so it is a rock; the same pebble is dropped when the pixel waiver is higher
+    than its cluster, and the note then says why."""
+    scene = three_rocks(width=960, height=720, focal_px=900.0)
+    scene.rocks.append(Ellipsoid((0.15, 0.45), (0.018, 0.018, 0.035)))
+    rec, truth, labels = build(scene)
+    assert truth[3]["length_m"] < 0.05 and (labels == 4).sum() > 400
+    kept = segment_rocks(rec, disparity_noise_px=0)
+    pebble = [r for r in kept.rocks if best_label(r.mask, labels) == 4]
+    assert len(kept.rocks) == 4 and len(pebble) == 1 and len(pebble[0].points_arm) >= 400
+    dropped = segment_rocks(rec, disparity_noise_px=0, small_rock_pixels=len(pebble[0].points_arm) + 1)
+    assert sorted(best_label(r.mask, labels) for r in dropped.rocks) == [1, 2, 3]
+    assert any("tiny above-ground clusters dropped" in note and "cm across with <" in note for note in dropped.notes)
+
+
 def test_a_raised_region_without_measured_disparities_is_dropped_with_a_note():
     """A region whose disparities were all filled (an occlusion beside a rock takes the rock's depth) has no
     stereo evidence of standing above the ground; rocks that were measured stay."""

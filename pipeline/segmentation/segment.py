@@ -171,6 +171,7 @@ def segment_rocks(
     noise_merge_sigmas: float = 3.0,
     min_pixels: int = 40,
     min_size_m: float = 0.05,
+    small_rock_pixels: int = 400,
     min_height_ratio: float = 0.12,
     min_measured_fraction: float = 0.5,
     ledge_drop_m: float = 0.05,
@@ -201,14 +202,14 @@ def segment_rocks(
     height sweep splits where a region falls apart into parts `prominence_m` above the level; touching rocks
     merge where the lower stands under `noise_merge_sigmas` x sigma_z above their highest pass (0: never).
     `min_pixels`: the smallest mask and part of a split or notch cut; `min_size_m`: the smallest rock, the
-    longer side of the footprint its target will report (0: off); `min_height_ratio`: lower than this x its
-    extent is a terrain swell; `min_measured_fraction`: with fewer measured (not filled) disparities, an
-    occlusion fill; `ledge_drop_m`, `max_ledge_fraction`: over this share of its 7 px ring measured this far
-    below the ground is a ledge. `find_slabs`: also take slabs too low for a core, by their edge (`slabs.py`).
-    `refine_with_image`: snap masks to colour edges (GrabCut); `split_at_notches`: cut where the outline pinches
-    between two convex parts; `main_cluster_only`: a rock's points are its mask's largest DBSCAN cluster;
-    `look_outside_right_view`: look for rocks only the left camera sees (`left_only.py`). `seed` seeds the
-    ground's sample, RANSAC and the left-only colour models.
+    longer side of the footprint its target will report (0: off), unless its main 3-D cluster holds
+    `small_rock_pixels` px or more; `min_height_ratio`: lower than this x its extent is a terrain swell;
+    `min_measured_fraction`: with fewer measured (not filled) disparities, an occlusion fill; `ledge_drop_m`,
+    `max_ledge_fraction`: over this share of its 7 px ring measured this far below the ground, a ledge.
+    `find_slabs`: also take slabs too low for a core, by their edge (`slabs.py`). `refine_with_image`: snap
+    masks to colour edges (GrabCut); `split_at_notches`: cut where the outline pinches between two convex
+    parts; `main_cluster_only`: a rock's points are its mask's largest DBSCAN cluster; `look_outside_right_view`:
+    look for rocks only the left camera sees (`left_only.py`). `seed`: the ground's sample, RANSAC, colour models.
 
     Returns a Segmentation: ground, rocks (ids 1..n in raster order of each mask's first pixel), notes, heights
     map, left-only rocks; no rocks (a note says why) with under 100 usable points, or a dominant plane over
@@ -383,7 +384,7 @@ def segment_rocks(
                     dropped_ledges += 1
                     continue
             extent = np.ptp(ground.in_plane(rock_points), axis=0).max()
-            if min_size_m > 0:
+            if min_size_m > 0 and len(rock_points) < small_rock_pixels:
                 if footprint is None:
                     footprint = _footprint_sizer(rec, ground, camera_frame)
                 if footprint(rock_points, rock_measured, depth[window][piece]) < min_size_m:
@@ -422,8 +423,8 @@ def segment_rocks(
         notes.append(f"touching rocks: {notch_splits} rock mask(s) cut in two where the outline pinches (two notches "
                      "facing each other, two convex parts)")
     if dropped_small:
-        notes.append(f"{dropped_small} tiny above-ground clusters dropped (< {min_pixels} px or < "
-                     f"{100 * min_size_m:.0f} cm across)")
+        notes.append(f"{dropped_small} tiny above-ground clusters dropped (< {min_pixels} px, or < "
+                     f"{100 * min_size_m:.0f} cm across with < {small_rock_pixels} px)")
     if dropped_unmeasured:
         notes.append(f"{dropped_unmeasured} above-ground region(s) dropped: less than "
                      f"{100 * min_measured_fraction:.0f} % of their disparities measured (a hole filled from "
