@@ -73,3 +73,23 @@ def test_a_multi_view_set_halves_the_circles_overshoot_on_a_flat_rock():
     assert stereo.length_m > diameter + 0.025  # along the view (the longer side here)
     assert multi.length_m - diameter == pytest.approx((stereo.length_m - diameter) / 2, abs=0.004)
     assert multi.width_m == pytest.approx(stereo.width_m, abs=0.002)  # across the view: seen, unchanged
+
+
+def test_a_negative_mirror_run_does_not_cancel_the_circles():
+    """A stray point high above a slice's front moves the mirror's line of symmetry toward the camera, so its
+    run comes out negative: the back would end before T, which is seen and is rock. Each run is clipped at 0
+    before the mean, so the slice keeps half the circle's run instead of none (the mean of the raw runs here)."""
+    from pipeline.segmentation.footprint import _hidden_back
+
+    s, h, s_t, h_t, _ = _flat_profile(n=2001)
+    s, h = np.r_[s, s.min() + 0.01], np.r_[h, h.max() + 0.06]
+    circle, mirror = _circle_run(float(h.max()), s_t, h_t, THETA), _mirror_run(s, h, s_t, h_t, THETA)
+    assert mirror < 0 < circle and circle + mirror < 0
+    # the same profile in every one of 16 slices across the view; the camera 10 m back, its ray grazing T at THETA
+    t = np.linspace(0.0, 0.2, 16 * len(s))
+    ab = np.stack([np.tile(s, 16), t], axis=1)
+    camera_ab = np.array([s_t - 10.0, 0.1])
+    feet = _hidden_back(ab, np.tile(h, 16), camera_ab, h_t + 10.0 * math.tan(THETA), np.array([1.0, 0.0]),
+                        mirror=True)
+    assert len(feet) == 16
+    assert np.allclose(feet[:, 0], s_t + circle / 2, atol=0.001)

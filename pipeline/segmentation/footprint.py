@@ -153,7 +153,7 @@ def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h:
     (multi-view sets): (feet (K, 2) of T as (s, t), runs (K,), view, across, heights of T (K,)) -> runs (K,),
     shortened where other views see free space (`hidden_views.carve_runs`); None: the runs as completed.
     `mirror` (multi-view sets): each run is the mean of the circle's and the tangent mirror's (`_mirror_run`),
-    capped the same way; False: the circle alone (stereo pairs).
+    each clipped at 0 first, then capped the same way; False: the circle alone (stereo pairs).
     """
     s, t, across, index = _slices_along_view(ab, view, slices)
     camera_s, camera_t = float(camera_ab @ view), float(camera_ab @ across)
@@ -170,8 +170,8 @@ def _hidden_back(ab: np.ndarray, h: np.ndarray, camera_ab: np.ndarray, camera_h:
         if theta < math.radians(2.0):  # a camera level with the rock sees nothing of its back
             continue
         run = _circle_run(top, s_t, h_t, theta)
-        if mirror:
-            run = 0.5 * (run + _mirror_run(s[members], h[members], s_t, h_t, theta))
+        if mirror:  # each run is a distance beyond T, where the rock still is: neither may count below 0
+            run = 0.5 * (max(run, 0.0) + max(_mirror_run(s[members], h[members], s_t, h_t, theta), 0.0))
         run = min(max(run, 0.0), h_t / math.tan(theta))
         feet.append((s_t, t[last]))
         runs.append(run)
