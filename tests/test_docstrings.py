@@ -47,6 +47,7 @@ def test_the_longest_signatures_describe_every_parameter():
     """The five functions whose parameter lists were numpydoc tables (condensed to keep to 30 lines) still name
     every parameter they take."""
     import inspect
+    import re
 
     from pipeline.measurement.five_point import five_point_size
     from pipeline.reconstruction.reconstruct import reconstruct
@@ -55,5 +56,6 @@ def test_the_longest_signatures_describe_every_parameter():
     from pipeline.segmentation.segment import segment_rocks
 
     for function in (segment_rocks, find_left_only_rocks, reconstruct, compute_disparity_detailed, five_point_size):
-        missing = [name for name in inspect.signature(function).parameters if f"{name}" not in function.__doc__]
+        missing = [name for name in inspect.signature(function).parameters
+                   if not re.search(rf"\b{name}\b", function.__doc__)]
         assert not missing, f"{function.__name__}: {missing}"
