@@ -581,3 +581,47 @@ def test_a_rim_at_the_edge_of_a_drop_is_not_a_rock():
     assert any("edge of a drop" in note for note in seg.notes)
     kept = segment_rocks(rec, disparity_noise_px=0, max_ledge_fraction=1.0)  # the rule off: the rim is a 'rock'
     assert any((r.mask & rim).sum() > 0.5 * r.mask.sum() for r in kept.rocks)
+
+
+def test_a_rim_whose_drop_lies_past_the_range_limit_is_not_a_rock():
+    """The same rim, but the floor beside it lies past the range limit and its disparities are filled, not
+    measured (a tray's far edge, a textureless floor): those pixels are not analysed, yet 40 cm under the
+    support they still say the support ends there. Where the ground past the limit stands at the support's own
+    level, the rim is kept (a raised strip on a support that goes on), and so are the rocks."""
+    import dataclasses
+
+    import cv2
+    from test_rocks_synthetic import GROUND_Z
+
+    rec, _, labels = build(three_rocks())
+    h, w = labels.shape
+    columns = np.arange(w)[None, :].repeat(h, axis=0)
+    edge = int(0.85 * w)
+    ground = labels == 0
+    drop = ground & (columns >= edge)
+    strip = ground & (columns >= edge - 6) & (columns < edge)
+    y = rec.points_arm()[..., 1]
+    rim = strip & (np.abs(y - float(np.median(y[strip]))) < 0.06)
+    ring = cv2.dilate(rim.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool) & ~rim
+
+    def reach(r):
+        arm = r.points_arm()
+        return np.hypot(arm[..., 0], arm[..., 1])
+
+    dropped = dataclasses.replace(_moved_to_height(_moved_to_height(rec, drop, GROUND_Z - 0.4), rim,
+                                                   GROUND_Z + 0.03), measured=~drop)
+    r = reach(dropped)
+    limit = float(np.nanmax(r[(labels > 0) | rim | (ring & ~drop)])) + 0.02
+    assert limit < float(np.nanmin(r[ring & drop]))   # the floor beside the rim lies past the limit
+    seg = segment_rocks(dropped, disparity_noise_px=0, max_range_m=limit)
+    assert sorted(best_label(m.mask, labels) for m in seg.rocks) == [1, 2, 3]
+    assert not any((m.mask & rim).any() for m in seg.rocks)
+    assert any("edge of a drop" in note for note in seg.notes)
+
+    level = dataclasses.replace(_moved_to_height(rec, rim, GROUND_Z + 0.03), measured=~drop)
+    r = reach(level)
+    limit = float(np.nanmax(r[(labels > 0) | rim])) + 0.005
+    assert (r[ring] > limit).mean() > 0.25   # a quarter of the rim's ring past the limit, at the ground's level
+    kept = segment_rocks(level, disparity_noise_px=0, max_range_m=limit)
+    assert any((m.mask & rim).sum() > 0.5 * m.mask.sum() for m in kept.rocks)
+    assert {1, 2, 3} <= {best_label(m.mask, labels) for m in kept.rocks}

@@ -205,15 +205,15 @@ def segment_rocks(
     longer side of the footprint its target will report (0: off), unless its main 3-D cluster holds
     `small_rock_pixels` px or more; `min_height_ratio`: lower than this x its extent is a terrain swell;
     `min_measured_fraction`: with fewer measured (not filled) disparities, an occlusion fill; `ledge_drop_m`,
-    `max_ledge_fraction`: over this share of its 7 px ring measured this far below the ground, a ledge.
-    `find_slabs`: also take slabs too low for a core, by their edge (`slabs.py`). `refine_with_image`: snap
-    masks to colour edges (GrabCut); `split_at_notches`: cut where the outline pinches between two convex
-    parts; `main_cluster_only`: a rock's points are its mask's largest DBSCAN cluster; `look_outside_right_view`:
-    look for rocks only the left camera sees (`left_only.py`). `seed`: the ground's sample, RANSAC, colour models.
+    `max_ledge_fraction`: over this share of its 7 px ring this far below the ground (measured; past the
+    range limit or too coarse, filled too, 3 sigma_z lower), a ledge. `find_slabs`: also take slabs too low for
+    a core, by their edge (`slabs.py`). `refine_with_image`: snap masks to colour edges (GrabCut);
+    `split_at_notches`: cut where the outline pinches between two convex parts; `main_cluster_only`: a rock's
+    points are its mask's largest DBSCAN cluster; `look_outside_right_view`: look for rocks only the left camera
+    sees (`left_only.py`). `seed`: the ground's sample, RANSAC, colour models.
 
-    Returns a Segmentation: ground, rocks (ids 1..n in raster order of each mask's first pixel), notes, heights
-    map, left-only rocks; no rocks (a note says why) with under 100 usable points, or a dominant plane over
-    30 deg from +Z (arm frame).
+    Returns a Segmentation (ground, rocks with ids 1..n in raster order of each mask's first pixel, notes, heights
+    map, left-only rocks); no rocks (a note says why) under 100 usable points or a plane over 30 deg from +Z.
     """
     notes: list[str] = []
     camera_frame = rec.T_arm_from_camera is None
@@ -271,6 +271,15 @@ def segment_rocks(
         weak = used & (heights > low)
         # measured only: the fill of an occlusion beside a tall rock takes the far ground's depth
         below = used & (heights < -ledge_drop_m) & (rec.measured if rec.measured is not None else True)
+    # Past the range limit or too coarse, a point far under the support is the floor beyond its edge, measured
+    # or filled: the ground behind a rock on the support stands at its level, and the model is held level
+    # past the fitted box (GroundModel.bounds_ab); 3 sigma_z more, as these pixels are the noisiest.
+    beyond = valid & (coarse | far)
+    if beyond.any():
+        beyond_heights = ground.height(points[beyond])
+        with np.errstate(invalid="ignore"):
+            below[beyond] = beyond_heights < -(ledge_drop_m + 3 * sigma_z[beyond])
+    ringed = used | beyond
 
     cut_right, cut_down = jump_cuts(depth, sigma_z, jump_m, jump_relative)
 
@@ -379,7 +388,7 @@ def segment_rocks(
                 continue
             if below[window].any():
                 ring = cv2.dilate(region.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool) & ~region
-                measured_ring = int((ring & used[window]).sum())
+                measured_ring = int((ring & ringed[window]).sum())
                 if measured_ring and (ring & below[window]).sum() > max_ledge_fraction * measured_ring:
                     dropped_ledges += 1
                     continue
