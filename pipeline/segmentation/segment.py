@@ -154,6 +154,16 @@ def _footprint_sizer(rec: Reconstruction, ground: GroundModel, camera_frame: boo
     return length_m
 
 
+def _judge_beyond(below: np.ndarray, unjudged: np.ndarray, points: np.ndarray, sigma_z: np.ndarray,
+                  ground: GroundModel, drop_m: float) -> None:
+    """Set `below` (a window's (h, w) bool, in place) at its `unjudged` pixels (past the range limit or too
+    coarse, in place: cleared once judged) whose points (h, w, 3) lie over drop_m + 3 sigma_z under `ground`."""
+    if unjudged.any():
+        with np.errstate(invalid="ignore"):
+            below[unjudged] = ground.height(points[unjudged]) < -(drop_m + 3 * sigma_z[unjudged])
+        unjudged[...] = False
+
+
 def segment_rocks(
     rec: Reconstruction,
     *,
@@ -273,13 +283,11 @@ def segment_rocks(
         below = used & (heights < -ledge_drop_m) & (rec.measured if rec.measured is not None else True)
     # Past the range limit or too coarse, a point far under the support is the floor beyond its edge, measured
     # or filled: the ground behind a rock on the support stands at its level, and the model is held level
-    # past the fitted box (GroundModel.bounds_ab); 3 sigma_z more, as these pixels are the noisiest.
+    # past the fitted box (GroundModel.bounds_ab); 3 sigma_z more, as these pixels are the noisiest. Judged
+    # only in the windows of the regions below (`_judge_beyond`): a horizon's far terrain is most of a view.
     beyond = valid & (coarse | far)
-    if beyond.any():
-        beyond_heights = ground.height(points[beyond])
-        with np.errstate(invalid="ignore"):
-            below[beyond] = beyond_heights < -(ledge_drop_m + 3 * sigma_z[beyond])
     ringed = used | beyond
+    unjudged = beyond.copy()
 
     cut_right, cut_down = jump_cuts(depth, sigma_z, jump_m, jump_relative)
 
@@ -386,6 +394,7 @@ def segment_rocks(
             if rock_measured is not None and rock_measured.mean() < min_measured_fraction:
                 dropped_unmeasured += 1
                 continue
+            _judge_beyond(below[window], unjudged[window], points[window], sigma_z[window], ground, ledge_drop_m)
             if below[window].any():
                 ring = cv2.dilate(region.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool) & ~region
                 measured_ring = int((ring & ringed[window]).sum())
