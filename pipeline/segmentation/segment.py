@@ -13,7 +13,8 @@ follows one recipe, each step in its own module and each choice a keyword:
 6. the rock base and outline (`growth.py`): growth into the low rim, a merge of pieces parted only by the depth
    noise (`touching.py`), GrabCut edge snapping, the notch cut (`notches.py`), the main 3-D cluster;
 7. what is dropped: tiny clusters (judged on the footprint the target will report, `footprint.py`), low wide
-   swells (judged before the split of step 5 too), regions whose disparity is mostly filled, not measured;
+   swells (judged before the split of step 5 too), regions whose disparity is mostly filled, not measured,
+   regions at the edge of a drop or with the ground on fewer than half of their sides (`support.py`);
 8. flags: a rock cut by the image border or by the band the right camera does not see is `touches_border`;
 9. ids 1..n in raster order of each mask's first pixel;
 10. rocks only the left camera sees (`left_only.py`), by colour, never ranged.
@@ -38,6 +39,7 @@ from pipeline.segmentation.left_only import LeftOnlyRock, find_left_only_rocks
 from pipeline.segmentation.notches import cut_at_notches
 from pipeline.segmentation.pixels import hardware_pixels, from_nearest
 from pipeline.segmentation.slabs import slab_cores
+from pipeline.segmentation.support import BELOW, SUPPORT, UNKNOWN, support_share
 from pipeline.segmentation.touching import merge_within_noise, split_by_height
 
 
@@ -154,13 +156,21 @@ def _footprint_sizer(rec: Reconstruction, ground: GroundModel, camera_frame: boo
     return length_m
 
 
+def _beyond_drop(points: np.ndarray, sigma_z: np.ndarray, ground: GroundModel,
+                 drop_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(height (K,) m above `ground`, margin (K,) m = drop_m + 3 sigma_z) of points (K, 3) past the range limit or
+    too coarse: over the margin under the ground, a drop; within it, the ground's own level."""
+    with np.errstate(invalid="ignore"):
+        return ground.height(points), drop_m + 3 * sigma_z
+
+
 def _judge_beyond(below: np.ndarray, unjudged: np.ndarray, points: np.ndarray, sigma_z: np.ndarray,
                   ground: GroundModel, drop_m: float) -> None:
     """Set `below` (a window's (h, w) bool, in place) at its `unjudged` pixels (past the range limit or too
-    coarse, in place: cleared once judged) whose points (h, w, 3) lie over drop_m + 3 sigma_z under `ground`."""
+    coarse, in place: cleared once judged) whose points (h, w, 3) lie a drop under `ground` (`_beyond_drop`)."""
     if unjudged.any():
-        with np.errstate(invalid="ignore"):
-            below[unjudged] = ground.height(points[unjudged]) < -(drop_m + 3 * sigma_z[unjudged])
+        height, margin = _beyond_drop(points[unjudged], sigma_z[unjudged], ground, drop_m)
+        below[unjudged] = height < -margin
         unjudged[...] = False
 
 
@@ -186,6 +196,7 @@ def segment_rocks(
     min_measured_fraction: float = 0.5,
     ledge_drop_m: float = 0.05,
     max_ledge_fraction: float = 0.25,
+    min_support_share: float = 0.5,
     grow_px: int = 25,
     find_slabs: bool = True,
     ignore_outside_right: bool = True,
@@ -200,30 +211,30 @@ def segment_rocks(
     are above the local ground (m); each height and jump threshold grows with the pixel's depth noise
     sigma_z = z^2 sigma_d / (f B), sigma_d = `disparity_noise_px` (0: exact disparity, no noise terms, no merge).
 
-    Keywords (metres unless said). A core stands higher than max(`height_threshold_m`, 3 sigma_z) (half of it is
-    the ground fit's final trim); a base grows up to `grow_px` px into pixels higher than max(`low_threshold_m`,
-    1.5 sigma_z), and GrabCut never adds pixels that low. Ignored: pixels where 3 sigma_z exceeds
-    `max_height_threshold_m`, points farther than `max_range_m` horizontally from the arm origin (the camera
-    without [arm]; None: 2 x the reach, or no limit), and with `ignore_outside_right` (False for an exact
-    disparity) pixels whose match lies outside the right image. Ground: a RANSAC plane of inlier distance
-    `ransac_threshold_m`, a polynomial of `ground_degree` over it (0: the plane alone) and a grid of local
-    median heights of `ground_cell_m` cells (coarsened beyond `ground.MAX_GROUND_CELLS`; 0: no grid).
-    4-neighbours whose depths differ by over max(`jump_m`, `jump_relative` z, 4 sigma_z) are not connected. The
-    height sweep splits where a region falls apart into parts `prominence_m` above the level; touching rocks
-    merge where the lower stands under `noise_merge_sigmas` x sigma_z above their highest pass (0: never).
-    `min_pixels`: the smallest mask and part of a split or notch cut; `min_size_m`: the smallest rock, the
-    longer side of the footprint its target will report (0: off), unless its main 3-D cluster holds
-    `small_rock_pixels` px or more; `min_height_ratio`: lower than this x its extent is a terrain swell;
-    `min_measured_fraction`: with fewer measured (not filled) disparities, an occlusion fill; `ledge_drop_m`,
-    `max_ledge_fraction`: over this share of its 7 px ring this far below the ground (measured; past the
-    range limit or too coarse, filled too, 3 sigma_z lower), a ledge. `find_slabs`: also take slabs too low for
-    a core, by their edge (`slabs.py`). `refine_with_image`: snap masks to colour edges (GrabCut);
-    `split_at_notches`: cut where the outline pinches between two convex parts; `main_cluster_only`: a rock's
-    points are its mask's largest DBSCAN cluster; `look_outside_right_view`: look for rocks only the left camera
-    sees (`left_only.py`). `seed`: the ground's sample, RANSAC, colour models.
+    Keywords (metres unless said). A core stands higher than max(`height_threshold_m`, 3 sigma_z) (half of it is the
+    ground fit's final trim); a base grows up to `grow_px` px into pixels higher than max(`low_threshold_m`, 1.5
+    sigma_z), and GrabCut never adds pixels that low. Ignored: pixels where 3 sigma_z exceeds
+    `max_height_threshold_m`, points farther than `max_range_m` horizontally from the arm origin (the camera without
+    [arm]; None: 2 x the reach, or no limit), and with `ignore_outside_right` (False for an exact disparity) pixels
+    whose match lies outside the right image. Ground: a RANSAC plane of inlier distance `ransac_threshold_m`, a
+    polynomial of `ground_degree` over it (0: the plane alone) and a grid of local median heights of `ground_cell_m`
+    cells (coarsened beyond `ground.MAX_GROUND_CELLS`; 0: no grid). 4-neighbours whose depths differ by over
+    max(`jump_m`, `jump_relative` z, 4 sigma_z) are not connected. The height sweep splits where a region falls
+    apart into parts `prominence_m` above the level; touching rocks merge where the lower stands under
+    `noise_merge_sigmas` x sigma_z above their highest pass (0: never). `min_pixels`: the smallest mask and part of
+    a split or notch cut; `min_size_m`: the smallest rock, the longer side of its target's footprint (0: off),
+    unless its main 3-D cluster holds `small_rock_pixels` px or more; `min_height_ratio`: lower than this x its
+    extent is a terrain swell; `min_measured_fraction`: with fewer measured (not filled) disparities, an occlusion
+    fill; `ledge_drop_m`, `max_ledge_fraction`: over this share of its 7 px ring this far below the ground
+    (measured; past the range limit or too coarse, filled too, 3 sigma_z lower), a ledge; `min_support_share`: with
+    the ground on fewer of its sides (`support.py`; 0: off), not on the support. `find_slabs`: also take slabs too
+    low for a core, by their edge (`slabs.py`). `refine_with_image`: snap masks to colour edges (GrabCut);
+    `split_at_notches`: cut at a pinch between two convex parts; `main_cluster_only`: a rock's points are its mask's
+    largest DBSCAN cluster; `look_outside_right_view`: look for rocks only the left camera sees (`left_only.py`).
+    `seed`: the ground's sample, RANSAC, colour models.
 
-    Returns a Segmentation (ground, rocks with ids 1..n in raster order of each mask's first pixel, notes, heights
-    map, left-only rocks); no rocks (a note says why) under 100 usable points or a plane over 30 deg from +Z.
+    Returns a Segmentation (ground, rocks with ids 1..n in raster order of their first pixel, notes, heights map,
+    left-only rocks); no rocks (a note says why) under 100 usable points or a plane over 30 deg from +Z.
     """
     notes: list[str] = []
     camera_frame = rec.T_arm_from_camera is None
@@ -342,7 +353,26 @@ def segment_rocks(
 
     rocks: list[RockSegment] = []
     footprint = None  # built on first use (the free-space test reads the whole depth map once)
-    dropped_small = dropped_unmeasured = dropped_ledges = notch_splits = 0
+    dropped_small = dropped_unmeasured = dropped_ledges = dropped_unsupported = notch_splits = 0
+    unknown = unseen | hardware if hardware is not None else unseen
+
+    def classify(rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        """`support.support_share`'s codes of image pixels: ground level or a drop, as the ledge rule reads them."""
+        codes = np.zeros(len(rows), dtype=np.int64)
+        codes[unknown[rows, columns]] = UNKNOWN
+        on = used[rows, columns]
+        height = heights[rows, columns]
+        with np.errstate(invalid="ignore"):
+            codes[on & (np.abs(height) <= low[rows, columns])] = SUPPORT
+        codes[on & below[rows, columns]] = BELOW   # an analysed pixel's drop is settled in `below`
+        past = np.flatnonzero(beyond[rows, columns])
+        if len(past):
+            past_height, margin = _beyond_drop(points[rows[past], columns[past]], sigma_z[rows[past], columns[past]],
+                                              ground, ledge_drop_m)
+            codes[past[np.abs(past_height) <= margin]] = SUPPORT
+            codes[past[past_height < -margin]] = BELOW
+        return codes
+
     first_pixel = []
     # Pixels without an estimate belong to no region, so the hole filling and GrabCut of two neighbouring rocks
     # could both take one: the first rock (in label order) keeps it.
@@ -401,6 +431,11 @@ def segment_rocks(
                 if measured_ring and (ring & below[window]).sum() > max_ledge_fraction * measured_ring:
                     dropped_ledges += 1
                     continue
+            if min_support_share > 0:
+                share = support_share(piece, (wy0, wx0), (h, w), classify)
+                if share is not None and share < min_support_share:
+                    dropped_unsupported += 1
+                    continue
             extent = np.ptp(ground.in_plane(rock_points), axis=0).max()
             if min_size_m > 0 and len(rock_points) < small_rock_pixels:
                 if footprint is None:
@@ -447,6 +482,9 @@ def segment_rocks(
         notes.append(f"{dropped_unmeasured} above-ground region(s) dropped: less than "
                      f"{100 * min_measured_fraction:.0f} % of their disparities measured (a hole filled from "
                      "its neighbours, such as an occlusion beside a rock, not a rock)")
+    if dropped_unsupported:
+        notes.append(f"{dropped_unsupported} above-ground region(s) dropped: the ground found on fewer than "
+                     f"{100 * min_support_share:.0f} % of their sides (a tray's rim, a ledge's edge), not rocks on it")
     if dropped_ledges:
         notes.append(f"{dropped_ledges} above-ground region(s) dropped: at the edge of a drop of over "
                      f"{100 * ledge_drop_m:.0f} cm below the ground (a tray's rim, a ledge), not rocks on it")

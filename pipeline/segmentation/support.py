@@ -1,0 +1,60 @@
+"""Is a region surrounded by the support surface? A rock rests on the ground; a tray's rim or a ledge does not.
+
+Step 7 of `segment_rocks` (what is dropped). A rock on the support has the ground on every side: walking
+away from its outline in any direction, one meets ground-level pixels soon, past its shadow, its occlusion
+fill or a neighbouring rock. A piece of a tray's rim, or of any edge where the support ends, has the support on
+one side only: outward there is the wall, the floor far below, or a strip of rim, and never the ground.
+
+`support_share` casts RAYS directions from the region's centroid and walks each, pixel by pixel, up to
+max(MIN_WALK_PX, the region's equivalent diameter) past the region. A ray
+- reaches the support at a ground-level pixel (`support` map);
+- fails at a drop (`below` map: measured far under the ground, as the ledge rule reads it) or when it runs out;
+- is not judged where it leaves the image or meets a pixel nobody can judge (`unknown`: the band the right camera
+  does not see, the rover's hardware): a rock cut there is not judged by what is hidden.
+The share is the judged rays that reach the support; `segment_rocks` drops a region whose share is under one
+half (`min_support_share`) with at least MIN_JUDGED rays judged: the support on fewer than half of its sides.
+Figures and the tuning set that was looked at: docs/notes/world.md.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+RAYS = 16
+MIN_WALK_PX = 20
+"""The shortest walk past the region (px): a small rock's shadow and occlusion band are a few pixels wide."""
+MIN_JUDGED = 4
+SUPPORT, BELOW, UNKNOWN, PASS = 1, 2, 3, 0
+
+
+def support_share(mask: np.ndarray, offset: tuple[int, int], shape: tuple[int, int], classify) -> float | None:
+    """Share (0..1) of the judged rays from the region that reach the support; None with < MIN_JUDGED judged.
+
+    mask: (h, w) bool, the region in a window whose top-left pixel is `offset` (row, column) of an image of
+    `shape` (H, W). classify(rows, columns) -> (K,) int codes of image pixels (K,): SUPPORT, BELOW, UNKNOWN or
+    PASS (anything else: above-ground, filled, without a point: walked through)."""
+    rows, columns = np.nonzero(mask)
+    if not len(rows):
+        return None
+    diameter = 2.0 * np.sqrt(len(rows) / np.pi)
+    walk = max(float(MIN_WALK_PX), diameter)
+    centre_r, centre_c = rows.mean() + offset[0], columns.mean() + offset[1]
+    angles = np.arange(RAYS) * (2 * np.pi / RAYS)
+    steps = np.arange(int(np.ceil(np.ptp(rows) + np.ptp(columns) + 2 + walk)) + 1)   # past the region's far end
+    r = np.rint(centre_r + steps[None, :] * np.sin(angles)[:, None]).astype(np.int64)   # (RAYS, S)
+    c = np.rint(centre_c + steps[None, :] * np.cos(angles)[:, None]).astype(np.int64)
+    in_image = (r >= 0) & (r < shape[0]) & (c >= 0) & (c < shape[1])
+    local_r, local_c = r - offset[0], c - offset[1]
+    in_window = (local_r >= 0) & (local_r < mask.shape[0]) & (local_c >= 0) & (local_c < mask.shape[1])
+    inside = np.zeros(r.shape, dtype=bool)
+    inside[in_window] = mask[local_r[in_window], local_c[in_window]]
+    codes = np.full(r.shape, UNKNOWN, dtype=np.int64)
+    codes[in_image] = classify(r[in_image], c[in_image])
+    # steps since the ray last stood on the region (its first step, the centroid, counts as on it)
+    last_inside = np.maximum.accumulate(np.where(inside | (steps == 0)[None, :], steps[None, :], 0), axis=1)
+    decisive = ~inside & (codes != PASS) & (steps[None, :] - last_inside <= walk)
+    first = np.argmax(decisive, axis=1)
+    outcome = np.where(decisive.any(axis=1), codes[np.arange(RAYS), first], PASS)   # PASS: it ran out
+    judged = outcome != UNKNOWN
+    if judged.sum() < MIN_JUDGED:
+        return None
+    return float((outcome[judged] == SUPPORT).sum() / judged.sum())

@@ -1,0 +1,88 @@
+"""The support test (pipeline/segmentation/support.py): a rock has the ground all round, a rim on one side."""
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.segmentation import segment_rocks
+from pipeline.segmentation.support import BELOW, PASS, SUPPORT, UNKNOWN, support_share
+from test_rocks_segment import best_label
+from test_rocks_synthetic import build, three_rocks
+
+
+def _classifier(codes: np.ndarray):
+    return lambda rows, columns: codes[rows, columns]
+
+
+def _disc(shape, centre, radius):
+    rows, columns = np.ogrid[:shape[0], :shape[1]]
+    return (rows - centre[0]) ** 2 + (columns - centre[1]) ** 2 <= radius**2
+
+
+def test_a_region_in_the_middle_of_the_ground_has_it_on_every_side():
+    codes = np.full((120, 160), SUPPORT)
+    mask = _disc(codes.shape, (60, 80), 8)
+    assert support_share(mask, (0, 0), codes.shape, _classifier(codes)) == 1.0
+    # its shadow and a neighbour beside it are walked through: the ground lies past them
+    codes[50:70, 90:110] = PASS
+    assert support_share(mask, (0, 0), codes.shape, _classifier(codes)) == 1.0
+
+
+def test_a_strip_along_the_edge_of_the_support_has_it_on_one_side_only():
+    """Ground left of column 100, a drop (or nothing to stand on) right of it: the strip beside the edge sees
+    the ground in fewer than half of the directions, whatever lies beyond the edge."""
+    for beyond in (BELOW, PASS):
+        codes = np.full((120, 200), SUPPORT)
+        codes[:, 100:] = beyond
+        codes[:, 95:100] = PASS   # the rest of the rim, above the ground
+        mask = np.zeros(codes.shape, dtype=bool)
+        mask[40:80, 95:100] = True
+        share = support_share(mask, (0, 0), codes.shape, _classifier(codes))
+        assert share is not None and share < 0.5
+        # the same strip well inside the ground
+        codes[:, 95:100] = SUPPORT
+        inner = np.roll(mask, -50, axis=1)
+        assert support_share(inner, (0, 0), codes.shape, _classifier(codes)) == 1.0
+
+
+def test_what_cannot_be_seen_does_not_judge_a_region():
+    """A rock cut by the image border, or beside the band the right camera does not see: those rays are not
+    judged; with fewer than four judged the share is None."""
+    codes = np.full((100, 100), SUPPORT)
+    mask = _disc(codes.shape, (50, 2), 6)   # at the left border
+    assert support_share(mask, (0, 0), codes.shape, _classifier(codes)) == 1.0
+    codes[:, :30] = UNKNOWN
+    codes[:, 30:] = PASS
+    assert support_share(mask, (0, 0), codes.shape, _classifier(codes)) is None
+    # a window's offset places the mask in the image
+    window = mask[40:60, 0:10]
+    assert support_share(window, (40, 0), codes.shape, _classifier(codes)) is None
+
+
+def test_a_rim_with_nothing_measured_beyond_it_is_not_a_rock():
+    """The synthetic rim of test_rocks_segment, but beyond the edge, and along it past the piece, the pixels
+    have no 3-D point at all (a textureless floor and rim): no drop is measured, so the ledge rule cannot see
+    it, but the ground lies on one side of the rim only. The three rocks are kept; with the test off the rim
+    is a 'rock'."""
+    import dataclasses
+
+    from test_rocks_segment import _moved_to_height
+    from test_rocks_synthetic import GROUND_Z
+
+    rec, _, labels = build(three_rocks())
+    h, w = labels.shape
+    columns = np.arange(w)[None, :].repeat(h, axis=0)
+    edge = int(0.85 * w)
+    ground = labels == 0
+    strip = ground & (columns >= edge - 6) & (columns < edge)
+    y = rec.points_arm()[..., 1]
+    rim = strip & (np.abs(y - float(np.median(y[strip]))) < 0.06)
+    rec = _moved_to_height(rec, rim, GROUND_Z + 0.03)
+    points = rec.points_camera.copy()
+    points[ground & (columns >= edge - 6) & ~rim] = np.nan
+    rec = dataclasses.replace(rec, points_camera=points)
+    seg = segment_rocks(rec, disparity_noise_px=0)
+    assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 2, 3]
+    assert not any((r.mask & rim).any() for r in seg.rocks)
+    assert any("fewer than 50 % of their sides" in note for note in seg.notes)
+    kept = segment_rocks(rec, disparity_noise_px=0, min_support_share=0)
+    assert any((r.mask & rim).sum() > 0.5 * r.mask.sum() for r in kept.rocks)
