@@ -557,12 +557,10 @@ def _moved_to_height(rec, pixels, z):
     return dataclasses.replace(rec, points_camera=points)
 
 
-def test_a_rim_at_the_edge_of_a_drop_is_not_a_rock():
-    """A tray's rim: a strip 3 cm above the ground along the edge where the ground drops 40 cm (the floor
-    beside the tray). It stands above the ground like a rock, but it borders the drop: not a rock. The three
-    rocks, away from the edge, are all still found."""
-    from test_rocks_synthetic import GROUND_Z
-
+def _rim_scene():
+    """The three rocks with a tray's edge at 85 % of the width: (rec, labels, columns (H, W) int, edge column,
+    drop (H, W) bool: the ground beyond the edge, rim (H, W) bool: a 12 cm piece of the 6 px strip before it; a
+    long low strip would be a terrain swell). Nothing is moved yet."""
     rec, _, labels = build(three_rocks())
     h, w = labels.shape
     columns = np.arange(w)[None, :].repeat(h, axis=0)
@@ -571,8 +569,17 @@ def test_a_rim_at_the_edge_of_a_drop_is_not_a_rock():
     drop = ground & (columns >= edge)
     strip = ground & (columns >= edge - 6) & (columns < edge)
     y = rec.points_arm()[..., 1]
-    middle = float(np.median(y[strip]))
-    rim = strip & (np.abs(y - middle) < 0.06)  # a 12 cm piece of rim (a long low strip is a terrain swell)
+    rim = strip & (np.abs(y - float(np.median(y[strip]))) < 0.06)
+    return rec, labels, columns, edge, drop, rim
+
+
+def test_a_rim_at_the_edge_of_a_drop_is_not_a_rock():
+    """A tray's rim: a strip 3 cm above the ground along the edge where the ground drops 40 cm (the floor
+    beside the tray). It stands above the ground like a rock, but it borders the drop: not a rock. The three
+    rocks, away from the edge, are all still found."""
+    from test_rocks_synthetic import GROUND_Z
+
+    rec, labels, _, edge, drop, rim = _rim_scene()
     assert not (labels[:, edge - 20:] > 0).any()  # the rocks are clear of the edge
     rec = _moved_to_height(_moved_to_height(rec, drop, GROUND_Z - 0.4), rim, GROUND_Z + 0.03)
     seg = segment_rocks(rec, disparity_noise_px=0)
@@ -593,15 +600,7 @@ def test_a_rim_whose_drop_lies_past_the_range_limit_is_not_a_rock():
     import cv2
     from test_rocks_synthetic import GROUND_Z
 
-    rec, _, labels = build(three_rocks())
-    h, w = labels.shape
-    columns = np.arange(w)[None, :].repeat(h, axis=0)
-    edge = int(0.85 * w)
-    ground = labels == 0
-    drop = ground & (columns >= edge)
-    strip = ground & (columns >= edge - 6) & (columns < edge)
-    y = rec.points_arm()[..., 1]
-    rim = strip & (np.abs(y - float(np.median(y[strip]))) < 0.06)
+    rec, labels, _, _, drop, rim = _rim_scene()
     ring = cv2.dilate(rim.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool) & ~rim
 
     def reach(r):

@@ -6,7 +6,6 @@ import numpy as np
 from pipeline.segmentation import segment_rocks
 from pipeline.segmentation.support import BELOW, PASS, SUPPORT, UNKNOWN, support_share
 from test_rocks_segment import best_label
-from test_rocks_synthetic import build, three_rocks
 
 
 def _classifier(codes: np.ndarray):
@@ -65,17 +64,11 @@ def test_a_rim_with_nothing_measured_beyond_it_is_not_a_rock():
     is a 'rock'."""
     import dataclasses
 
-    from test_rocks_segment import _moved_to_height
+    from test_rocks_segment import _moved_to_height, _rim_scene
     from test_rocks_synthetic import GROUND_Z
 
-    rec, _, labels = build(three_rocks())
-    h, w = labels.shape
-    columns = np.arange(w)[None, :].repeat(h, axis=0)
-    edge = int(0.85 * w)
+    rec, labels, columns, edge, _, rim = _rim_scene()
     ground = labels == 0
-    strip = ground & (columns >= edge - 6) & (columns < edge)
-    y = rec.points_arm()[..., 1]
-    rim = strip & (np.abs(y - float(np.median(y[strip]))) < 0.06)
     rec = _moved_to_height(rec, rim, GROUND_Z + 0.03)
     points = rec.points_camera.copy()
     points[ground & (columns >= edge - 6) & ~rim] = np.nan
