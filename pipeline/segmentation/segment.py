@@ -156,22 +156,22 @@ def _footprint_sizer(rec: Reconstruction, ground: GroundModel, camera_frame: boo
     return length_m
 
 
-def _beyond_drop(points: np.ndarray, sigma_z: np.ndarray, ground: GroundModel,
-                 drop_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """(height (K,) m above `ground`, margin (K,) m = drop_m + 3 sigma_z) of points (K, 3) past the range limit or
-    too coarse: over the margin under the ground, a drop; within it, the ground's own level."""
+def _judge_beyond(rows: np.ndarray, columns: np.ndarray, unjudged: np.ndarray, below: np.ndarray,
+                  level: np.ndarray, points: np.ndarray, sigma_z: np.ndarray, ground: GroundModel,
+                  drop_m: float) -> None:
+    """Judge, once, the pixels (rows, columns) still `unjudged` (past the range limit or too coarse; all (H, W)
+    maps, set in place): `below` where the point (H, W, 3) lies over drop_m + 3 sigma_z under `ground` (a drop),
+    `level` where it lies within that margin of it (the ground's own level)."""
+    todo = unjudged[rows, columns]
+    if not todo.any():
+        return
+    rows, columns = rows[todo], columns[todo]
+    margin = drop_m + 3 * sigma_z[rows, columns]
     with np.errstate(invalid="ignore"):
-        return ground.height(points), drop_m + 3 * sigma_z
-
-
-def _judge_beyond(below: np.ndarray, unjudged: np.ndarray, points: np.ndarray, sigma_z: np.ndarray,
-                  ground: GroundModel, drop_m: float) -> None:
-    """Set `below` (a window's (h, w) bool, in place) at its `unjudged` pixels (past the range limit or too
-    coarse, in place: cleared once judged) whose points (h, w, 3) lie a drop under `ground` (`_beyond_drop`)."""
-    if unjudged.any():
-        height, margin = _beyond_drop(points[unjudged], sigma_z[unjudged], ground, drop_m)
-        below[unjudged] = height < -margin
-        unjudged[...] = False
+        height = ground.height(points[rows, columns])
+    below[rows, columns] = height < -margin
+    level[rows, columns] = np.abs(height) <= margin
+    unjudged[rows, columns] = False
 
 
 def segment_rocks(
@@ -295,10 +295,10 @@ def segment_rocks(
     # Past the range limit or too coarse, a point far under the support is the floor beyond its edge, measured
     # or filled: the ground behind a rock on the support stands at its level, and the model is held level
     # past the fitted box (GroundModel.bounds_ab); 3 sigma_z more, as these pixels are the noisiest. Judged
-    # only in the windows of the regions below (`_judge_beyond`): a horizon's far terrain is most of a view.
-    beyond = valid & (coarse | far)
-    ringed = used | beyond
-    unjudged = beyond.copy()
+    # only where the ledge rule's rings or the support test's rays look (`_judge_beyond`): a horizon's far terrain
+    # is most of a view.
+    unjudged = valid & (coarse | far)
+    level_beyond = np.zeros_like(unjudged)
 
     cut_right, cut_down = jump_cuts(depth, sigma_z, jump_m, jump_relative)
 
@@ -358,19 +358,13 @@ def segment_rocks(
 
     def classify(rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
         """`support.support_share`'s codes of image pixels: ground level or a drop, as the ledge rule reads them."""
+        _judge_beyond(rows, columns, unjudged, below, level_beyond, points, sigma_z, ground, ledge_drop_m)
         codes = np.zeros(len(rows), dtype=np.int64)
         codes[unknown[rows, columns]] = UNKNOWN
-        on = used[rows, columns]
-        height = heights[rows, columns]
         with np.errstate(invalid="ignore"):
-            codes[on & (np.abs(height) <= low[rows, columns])] = SUPPORT
-        codes[on & below[rows, columns]] = BELOW   # an analysed pixel's drop is settled in `below`
-        past = np.flatnonzero(beyond[rows, columns])
-        if len(past):
-            past_height, margin = _beyond_drop(points[rows[past], columns[past]], sigma_z[rows[past], columns[past]],
-                                              ground, ledge_drop_m)
-            codes[past[np.abs(past_height) <= margin]] = SUPPORT
-            codes[past[past_height < -margin]] = BELOW
+            on_ground = used[rows, columns] & (np.abs(heights[rows, columns]) <= low[rows, columns])
+        codes[on_ground | level_beyond[rows, columns]] = SUPPORT
+        codes[below[rows, columns]] = BELOW
         return codes
 
     first_pixel = []
@@ -424,10 +418,12 @@ def segment_rocks(
             if rock_measured is not None and rock_measured.mean() < min_measured_fraction:
                 dropped_unmeasured += 1
                 continue
-            _judge_beyond(below[window], unjudged[window], points[window], sigma_z[window], ground, ledge_drop_m)
+            todo_rows, todo_columns = np.nonzero(unjudged[window])
+            _judge_beyond(todo_rows + wy0, todo_columns + wx0, unjudged, below, level_beyond, points, sigma_z, ground,
+                          ledge_drop_m)
             if below[window].any():
                 ring = cv2.dilate(region.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool) & ~region
-                measured_ring = int((ring & ringed[window]).sum())
+                measured_ring = int((ring & valid[window]).sum())   # the ring's pixels with a point
                 if measured_ring and (ring & below[window]).sum() > max_ledge_fraction * measured_ring:
                     dropped_ledges += 1
                     continue
