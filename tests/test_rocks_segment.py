@@ -339,20 +339,17 @@ def test_no_pixel_belongs_to_two_rocks():
     assert np.sum([r.mask for r in seg.rocks], axis=0).max() == 1
 
 
-def _two_pieces(rows: int = 5):
-    """Two labelled pieces side by side (4 columns each), their tops (rows 1..rows-2, 2 columns) 2.0 and 1.6 cm
-    high, elsewhere 1.0 cm; sigma_z 0.3 cm everywhere (3 sigma_z = 0.9 cm); no depth jumps."""
-    labels = np.zeros((rows, 8), dtype=np.int32)
-    labels[:, :4], labels[:, 4:] = 1, 2
-    heights = np.full((rows, 8), 0.010)
-    heights[1:-1, 1:3], heights[1:-1, 5:7] = 0.020, 0.016
-    return labels, heights, np.full((rows, 8), 0.003), np.zeros((rows, 7), bool), np.zeros((rows - 1, 8), bool)
-
-
 def test_touching_rocks_merge_only_where_they_come_apart_within_the_depth_noise():
+    """Two labelled pieces side by side, their tops 2.0 and 1.6 cm high, 3 sigma_z = 0.9 cm everywhere."""
     from pipeline.segmentation.touching import merge_within_noise
 
-    labels, heights, sigma_z, no_cut_right, no_cut_down = _two_pieces()
+    labels = np.zeros((5, 8), dtype=np.int32)
+    labels[:, :4], labels[:, 4:] = 1, 2
+    heights = np.full((5, 8), 0.010)
+    heights[2, 1], heights[2, 6] = 0.020, 0.016
+    sigma_z = np.full((5, 8), 0.003)
+    no_cut_right, no_cut_down = np.zeros((5, 7), dtype=bool), np.zeros((4, 8), dtype=bool)
+
     heights[:, 3:5] = 0.015  # the pass: the lower piece stands 0.1 cm above it, within the noise
     merged = merge_within_noise(labels, heights, sigma_z, no_cut_right, no_cut_down, 3.0)[labels]
     assert np.array_equal(merged, np.ones_like(labels))
@@ -366,23 +363,6 @@ def test_touching_rocks_merge_only_where_they_come_apart_within_the_depth_noise(
 
     heights[:, 3:5] = 0.005  # a low pass: the lower piece stands 1.1 cm above it, more than 3 sigma_z
     assert np.array_equal(merge_within_noise(labels, heights, sigma_z, no_cut_right, no_cut_down, 3.0), [0, 1, 2])
-
-
-def test_one_noisy_pixel_on_the_pass_does_not_join_two_rocks():
-    """A valley 1.1 cm under the lower top along a 12 px boundary, one pixel pair of it 1.6 cm high (a
-    mismatch): the pass is the boundary's 90th percentile, not its highest pixel, so they stay apart; a
-    single spike on a piece's top does not lift the piece either."""
-    from pipeline.segmentation.touching import merge_within_noise
-
-    labels, heights, sigma_z, no_cut_right, no_cut_down = _two_pieces(rows=12)
-    heights[:, 3:5] = 0.005
-    heights[6, 3:5] = 0.016
-    assert np.array_equal(merge_within_noise(labels, heights, sigma_z, no_cut_right, no_cut_down, 3.0), [0, 1, 2])
-    heights[6, 3:5] = 0.005
-    heights[1:-1, 5:7] = 0.012     # the lower piece 0.7 cm above the pass, within 3 sigma_z...
-    heights[5, 6] = 0.030          # ...with one pixel 2.5 cm above it
-    merged = merge_within_noise(labels, heights, sigma_z, no_cut_right, no_cut_down, 3.0)[labels]
-    assert np.array_equal(merged, np.ones_like(labels))
 
 
 def test_three_pieces_in_a_row_merge_into_the_lowest_label():
@@ -415,18 +395,17 @@ def test_a_low_rock_in_depth_noise_is_one_target():
 
 def test_a_split_that_the_noise_merge_undoes_is_not_reported():
     """Two touching domes 8.4 cm high, whose saddle lies more than the sweep's 2 cm under their tops, are split
-    by the height sweep. With 0.4 px of disparity noise assumed and the merge at 3 sigma_z (the default's 2 parts
-    them), 3 sigma_z is more than that depth: the merge joins them again, and then no note may say that the region
-    was split by height. (Their outline still pinches where
+    by the height sweep. With 0.4 px of disparity noise assumed, 3 sigma_z is more than that depth: the merge joins
+    them again, and then no note may say that the region was split by height. (Their outline still pinches where
     they meet, and the cut at its notches then makes them two rocks again, with its own note.)"""
     scene = Scene(rocks=[Ellipsoid((-0.055, 1.0), (0.08, 0.08, 0.12)), Ellipsoid((0.055, 1.0), (0.08, 0.08, 0.12))],
                   width=640, height=480, focal_px=600.0)
     rec, _, labels = build(scene)
     split = segment_rocks(rec, disparity_noise_px=0.4, noise_merge_sigmas=0, split_at_notches=False)
     assert len(split.rocks) == 2 and any("split into 2 rocks" in note for note in split.notes)
-    merged = segment_rocks(rec, disparity_noise_px=0.4, noise_merge_sigmas=3.0, split_at_notches=False)
+    merged = segment_rocks(rec, disparity_noise_px=0.4, split_at_notches=False)
     assert len(merged.rocks) == 1 and not any("touching rocks" in note for note in merged.notes)
-    cut = segment_rocks(rec, disparity_noise_px=0.4, noise_merge_sigmas=3.0)
+    cut = segment_rocks(rec, disparity_noise_px=0.4)
     assert sorted(best_label(r.mask, labels) for r in cut.rocks) == [1, 2]
     assert [note for note in cut.notes if "touching rocks" in note] == [
         "touching rocks: 1 rock mask(s) cut in two where the outline pinches (two notches facing each other, two "

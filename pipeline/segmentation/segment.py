@@ -188,7 +188,7 @@ def segment_rocks(
     jump_m: float = 0.03,
     jump_relative: float = 0.03,
     prominence_m: float = 0.02,
-    noise_merge_sigmas: float = 2.0,
+    noise_merge_sigmas: float = 3.0,
     min_pixels: int = 40,
     min_size_m: float = 0.05,
     small_rock_pixels: int = 400,
@@ -221,7 +221,7 @@ def segment_rocks(
     cells (coarsened beyond `ground.MAX_GROUND_CELLS`; 0: no grid). 4-neighbours whose depths differ by over
     max(`jump_m`, `jump_relative` z, 4 sigma_z) are not connected. The height sweep splits where a region falls
     apart into parts `prominence_m` above the level; touching rocks merge where the lower stands under
-    `noise_merge_sigmas` x sigma_z above their pass (0: never). `min_pixels`: the smallest mask and part of
+    `noise_merge_sigmas` x sigma_z above their highest pass (0: never). `min_pixels`: the smallest mask and part of
     a split or notch cut; `min_size_m`: the smallest rock, the longer side of its target's footprint (0: off),
     unless its main 3-D cluster holds `small_rock_pixels` px or more; `min_height_ratio`: lower than this x its
     extent is a terrain swell; `min_measured_fraction`: with fewer measured (not filled) disparities, an occlusion

@@ -11,20 +11,11 @@ import numpy as np
 from pipeline.segmentation.pixels import from_nearest
 
 
-TOP_PERCENTILE = 95.0
-"""A rock's top, for the noise merge: this percentile of its pixels' heights (not its one highest pixel)."""
-PASS_PERCENTILE = 90.0
-"""The pass between two touching rocks: this percentile of the heights along their shared boundary."""
-
-
 def merge_within_noise(labels: np.ndarray, heights: np.ndarray, sigma_z: np.ndarray, cut_right: np.ndarray,
-                       cut_down: np.ndarray, sigmas: float) -> np.ndarray:
+                        cut_down: np.ndarray, sigmas: float) -> np.ndarray:
     """Merge touching rocks (4-neighbours, no depth jump between them) where the lower one stands less than
-    `sigmas` x sigma_z above the pass between them: cores that came apart by less than the depth noise.
+    `sigmas` x sigma_z above the highest pass between them: cores that came apart by less than the depth noise.
 
-    A rock's top is the TOP_PERCENTILE of its heights, the pass the PASS_PERCENTILE of the heights along the
-    shared boundary (each neighbouring pixel pair's lower side), sigma_z the boundary's median: the single
-    highest pixel and pass pixel are extremes of the noise (docs/notes/world-tail.md). No noise: no merge.
     `labels` (H, W) int, 0 = no rock; `heights` (H, W) float, metres above the local ground (NaN: unused);
     `sigma_z` (H, W) float, metres; `cut_right` (H, W-1) and `cut_down` (H-1, W) bool from `jump_cuts`. Pairs
     are merged highest pass first, as a watershed would, each into the smaller label number. Returns `roots`,
@@ -44,20 +35,12 @@ def merge_within_noise(labels: np.ndarray, heights: np.ndarray, sigma_z: np.ndar
     keys, passes, noise = np.concatenate(keys), np.concatenate(passes), np.concatenate(noise)
     if not len(keys):
         return roots
-    order = np.argsort(keys, kind="stable")
-    keys, passes, noise = keys[order], passes[order], noise[order]
-    pairs, starts = np.unique(keys, return_index=True)
-    bounds = np.append(starts, len(keys))
-    pair_pass = np.array([np.percentile(passes[s:e], PASS_PERCENTILE) for s, e in zip(bounds[:-1], bounds[1:])])
-    pair_noise = np.array([np.median(noise[s:e]) for s, e in zip(bounds[:-1], bounds[1:])])
-    flat, values = labels.ravel(), heights.ravel()
-    held = (flat > 0) & np.isfinite(values)
-    order = np.argsort(flat[held], kind="stable")
-    owners, values = flat[held][order], values[held][order]
-    rocks, firsts = np.unique(owners, return_index=True)
+    # the highest pass of each pair of rocks, and the depth noise there
+    order = np.lexsort((-passes, keys))
+    first = np.r_[True, keys[order][1:] != keys[order][:-1]]
+    pick = order[first]
     tops = np.full(count + 1, -1.0)
-    for rock, s, e in zip(rocks, firsts, np.append(firsts[1:], len(owners))):
-        tops[rock] = np.percentile(values[s:e], TOP_PERCENTILE)
+    np.maximum.at(tops, labels.ravel(), h.ravel())
     parent = np.arange(count + 1)
 
     def root(k: int) -> int:
@@ -65,9 +48,9 @@ def merge_within_noise(labels: np.ndarray, heights: np.ndarray, sigma_z: np.ndar
             k = parent[k]
         return k
 
-    for i in np.argsort(-pair_pass, kind="stable"):  # highest pass first, as a watershed merges
-        a, b = root(int(pairs[i] // (count + 1))), root(int(pairs[i] % (count + 1)))
-        if a != b and pair_noise[i] > 0 and min(tops[a], tops[b]) - pair_pass[i] < sigmas * pair_noise[i]:
+    for i in pick[np.argsort(-passes[pick], kind="stable")]:  # highest pass first, as a watershed merges
+        a, b = root(int(keys[i] // (count + 1))), root(int(keys[i] % (count + 1)))
+        if a != b and min(tops[a], tops[b]) - passes[i] < sigmas * noise[i]:
             parent[max(a, b)] = min(a, b)
             tops[min(a, b)] = max(tops[a], tops[b])
     return np.array([root(k) for k in range(count + 1)])
