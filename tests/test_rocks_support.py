@@ -43,6 +43,23 @@ def test_a_strip_along_the_edge_of_the_support_has_it_on_one_side_only():
         assert support_share(inner, (0, 0), codes.shape, _classifier(codes)) == 1.0
 
 
+def test_a_piece_on_a_straight_edge_of_the_support_is_dropped_whatever_lies_along_the_edge():
+    """A short piece on the edge, with the ground past both its ends as well as inward: 9 of 16 rays reach the
+    ground (7 inward, 2 along the edge), the most a region on a straight edge can have; the default share
+    `segment_rocks` asks for lies above that. The same piece a little way inside the ground has it all round."""
+    import inspect
+
+    needed = inspect.signature(segment_rocks).parameters["min_support_share"].default
+    for beyond in (BELOW, PASS):
+        codes = np.full((120, 200), SUPPORT)
+        codes[:, 100:] = beyond
+        mask = np.zeros(codes.shape, dtype=bool)
+        mask[50:70, 95:100] = True
+        share = support_share(mask, (0, 0), codes.shape, _classifier(codes))
+        assert share == 9 / 16 and share < needed
+        assert support_share(np.roll(mask, -30, axis=1), (0, 0), codes.shape, _classifier(codes)) == 1.0
+
+
 def test_what_cannot_be_seen_does_not_judge_a_region():
     """A rock cut by the image border, or beside the band the right camera does not see: those rays are not
     judged; with fewer than four judged the share is None."""
@@ -76,6 +93,6 @@ def test_a_rim_with_nothing_measured_beyond_it_is_not_a_rock():
     seg = segment_rocks(rec, disparity_noise_px=0)
     assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 2, 3]
     assert not any((r.mask & rim).any() for r in seg.rocks)
-    assert any("fewer than 50 % of their sides" in note for note in seg.notes)
+    assert any("fewer than 60 % of their sides" in note for note in seg.notes)
     kept = segment_rocks(rec, disparity_noise_px=0, min_support_share=0)
     assert any((r.mask & rim).sum() > 0.5 * r.mask.sum() for r in kept.rocks)

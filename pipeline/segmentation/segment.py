@@ -14,7 +14,7 @@ follows one recipe, each step in its own module and each choice a keyword:
    noise (`touching.py`), GrabCut edge snapping, the notch cut (`notches.py`), the main 3-D cluster;
 7. what is dropped: tiny clusters (judged on the footprint the target will report, `footprint.py`), low wide
    swells (judged before the split of step 5 too), regions whose disparity is mostly filled, not measured,
-   regions at the edge of a drop or with the ground on fewer than half of their sides (`support.py`);
+   regions at the edge of a drop or with the ground on too few of their sides (`support.py`);
 8. flags: a rock cut by the image border or by the band the right camera does not see is `touches_border`;
 9. ids 1..n in raster order of each mask's first pixel;
 10. rocks only the left camera sees (`left_only.py`), by colour, never ranged.
@@ -196,7 +196,7 @@ def segment_rocks(
     min_measured_fraction: float = 0.5,
     ledge_drop_m: float = 0.05,
     max_ledge_fraction: float = 0.25,
-    min_support_share: float = 0.5,
+    min_support_share: float = 0.6,
     grow_px: int = 25,
     find_slabs: bool = True,
     ignore_outside_right: bool = True,

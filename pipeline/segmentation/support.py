@@ -11,8 +11,9 @@ max(MIN_WALK_PX, the region's equivalent diameter) past the region. A ray
 - fails at a drop (`below` map: measured far under the ground, as the ledge rule reads it) or when it runs out;
 - is not judged where it leaves the image or meets a pixel nobody can judge (`unknown`: the band the right camera
   does not see, the rover's hardware): a rock cut there is not judged by what is hidden.
-The share is the judged rays that reach the support; `segment_rocks` drops a region whose share is under one
-half (`min_support_share`) with at least MIN_JUDGED rays judged: the support on fewer than half of its sides.
+The share is the judged rays that reach the support; `segment_rocks` drops a region whose share is under
+`min_support_share` (0.6) with at least MIN_JUDGED rays judged. A region on a straight edge of the support
+reaches it on at most 9 of the 16 rays (the 7 pointing inward and the 2 along the edge, 0.56): it must see more.
 Figures and the tuning set that was looked at: docs/notes/world.md.
 """
 from __future__ import annotations
