@@ -60,6 +60,28 @@ def test_a_piece_on_a_straight_edge_of_the_support_is_dropped_whatever_lies_alon
         assert support_share(np.roll(mask, -30, axis=1), (0, 0), codes.shape, _classifier(codes)) == 1.0
 
 
+def test_the_outer_face_of_an_edge_where_it_crosses_the_grounds_level_is_not_the_support():
+    """Past the rim the wall's outer face falls to the floor: where it crosses the support's level, a band of
+    ground-level pixels, then pixels a little under it, then a drop. A ray reaching that band has met a face,
+    not the ground, when the drop follows within the pixels a vertical face spans (`face_px`)."""
+    codes = np.full((120, 200), SUPPORT)
+    codes[:, 95:100] = PASS          # the rim, above the ground
+    codes[:, 100:104] = PASS         # its outer face above the support's level
+    codes[:, 104:107] = SUPPORT      # the face crossing ground level
+    codes[:, 107:115] = PASS         # a little under it
+    codes[:, 115:] = BELOW           # then the drop
+    mask = np.zeros(codes.shape, dtype=bool)
+    mask[40:80, 95:100] = True
+    classify = _classifier(codes)
+    assert support_share(mask, (0, 0), codes.shape, classify) > 0.6   # the band read as ground: kept
+    face = lambda rows, columns: np.full(len(rows), 20)  # noqa: E731
+    share = support_share(mask, (0, 0), codes.shape, classify, face)
+    assert share is not None and share < 0.6
+    # on the ground itself a drop further away than a face could span changes nothing
+    inner = np.roll(mask, -60, axis=1)
+    assert support_share(inner, (0, 0), codes.shape, classify, face) == 1.0
+
+
 def test_what_cannot_be_seen_does_not_judge_a_region():
     """A rock cut by the image border, or beside the band the right camera does not see: those rays are not
     judged; with fewer than four judged the share is None."""

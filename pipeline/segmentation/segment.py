@@ -367,6 +367,11 @@ def segment_rocks(
         codes[below[rows, columns]] = BELOW
         return codes
 
+    def face_px(rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        """The most pixels a vertical face spans there from ground level (+ low) down to a drop (- ledge_drop_m)."""
+        span = (low[rows, columns] + ledge_drop_m) * rec.intrinsics.fx / np.maximum(depth[rows, columns], 1e-3)
+        return np.ceil(np.nan_to_num(span, nan=0.0)).astype(np.int64)
+
     first_pixel = []
     # Pixels without an estimate belong to no region, so the hole filling and GrabCut of two neighbouring rocks
     # could both take one: the first rock (in label order) keeps it.
@@ -428,7 +433,7 @@ def segment_rocks(
                     dropped_ledges += 1
                     continue
             if min_support_share > 0:
-                share = support_share(piece, (wy0, wx0), (h, w), classify)
+                share = support_share(piece, (wy0, wx0), (h, w), classify, face_px)
                 if share is not None and share < min_support_share:
                     dropped_unsupported += 1
                     continue

@@ -7,7 +7,8 @@ one side only: outward there is the wall, the floor far below, or a strip of rim
 
 `support_share` casts RAYS directions from the region's centroid and walks each, pixel by pixel, up to
 max(MIN_WALK_PX, the region's equivalent diameter) past the region. A ray
-- reaches the support at a ground-level pixel (`support` map);
+- reaches the support at a ground-level pixel (`support` map), unless a drop follows within the pixels a
+  vertical face would span from that level down to it (`face_px`): there the ray crossed an edge's outer face;
 - fails at a drop (`below` map: measured far under the ground, as the ledge rule reads it) or when it runs out;
 - is not judged where it leaves the image or meets a pixel nobody can judge (`unknown`: the band the right camera
   does not see, the rover's hardware): a rock cut there is not judged by what is hidden.
@@ -27,12 +28,16 @@ MIN_JUDGED = 4
 SUPPORT, BELOW, UNKNOWN, PASS = 1, 2, 3, 0
 
 
-def support_share(mask: np.ndarray, offset: tuple[int, int], shape: tuple[int, int], classify) -> float | None:
+def support_share(mask: np.ndarray, offset: tuple[int, int], shape: tuple[int, int], classify,
+                  face_px=None) -> float | None:
     """Share (0..1) of the judged rays from the region that reach the support; None with < MIN_JUDGED judged.
 
     mask: (h, w) bool, the region in a window whose top-left pixel is `offset` (row, column) of an image of
     `shape` (H, W). classify(rows, columns) -> (K,) int codes of image pixels (K,): SUPPORT, BELOW, UNKNOWN or
-    PASS (anything else: above-ground, filled, without a point: walked through)."""
+    PASS (anything else: above-ground, filled, without a point: walked through). face_px(rows, columns) -> (K,)
+    int, optional: the most pixels a vertical face spans there from ground level down to a drop; a ray whose
+    ground-level pixel is followed by a drop within that many pixels met the outer face of an edge (where the
+    face crosses the ground's level), not the support, and fails."""
     rows, columns = np.nonzero(mask)
     if not len(rows):
         return None
@@ -55,6 +60,15 @@ def support_share(mask: np.ndarray, offset: tuple[int, int], shape: tuple[int, i
     decisive = ~inside & (codes != PASS) & (steps[None, :] - last_inside <= walk)
     first = np.argmax(decisive, axis=1)
     outcome = np.where(decisive.any(axis=1), codes[np.arange(RAYS), first], PASS)   # PASS: it ran out
+    if face_px is not None:
+        for ray in np.flatnonzero(outcome == SUPPORT):
+            ahead = first[ray] + 1 + np.arange(int(face_px(r[ray, first[ray]:first[ray] + 1],
+                                                            c[ray, first[ray]:first[ray] + 1])[0]))
+            rr = np.rint(centre_r + ahead * np.sin(angles[ray])).astype(np.int64)
+            cc = np.rint(centre_c + ahead * np.cos(angles[ray])).astype(np.int64)
+            seen = (rr >= 0) & (rr < shape[0]) & (cc >= 0) & (cc < shape[1])
+            if seen.any() and (classify(rr[seen], cc[seen]) == BELOW).any():
+                outcome[ray] = BELOW
     judged = outcome != UNKNOWN
     if judged.sum() < MIN_JUDGED:
         return None
