@@ -60,15 +60,17 @@ def support_share(mask: np.ndarray, offset: tuple[int, int], shape: tuple[int, i
     decisive = ~inside & (codes != PASS) & (steps[None, :] - last_inside <= walk)
     first = np.argmax(decisive, axis=1)
     outcome = np.where(decisive.any(axis=1), codes[np.arange(RAYS), first], PASS)   # PASS: it ran out
-    if face_px is not None:
-        for ray in np.flatnonzero(outcome == SUPPORT):
-            ahead = first[ray] + 1 + np.arange(int(face_px(r[ray, first[ray]:first[ray] + 1],
-                                                            c[ray, first[ray]:first[ray] + 1])[0]))
-            rr = np.rint(centre_r + ahead * np.sin(angles[ray])).astype(np.int64)
-            cc = np.rint(centre_c + ahead * np.cos(angles[ray])).astype(np.int64)
-            seen = (rr >= 0) & (rr < shape[0]) & (cc >= 0) & (cc < shape[1])
-            if seen.any() and (classify(rr[seen], cc[seen]) == BELOW).any():
-                outcome[ray] = BELOW
+    rays = np.flatnonzero(outcome == SUPPORT) if face_px is not None else []
+    if len(rays):   # the pixels a face would span past each ray's ground-level pixel: a drop there is an edge
+        at = first[rays]
+        span = face_px(r[rays, at], c[rays, at])
+        ahead = at[:, None] + np.arange(1, int(span.max()) + 1)[None, :]                 # (R, longest)
+        rr = np.rint(centre_r + ahead * np.sin(angles[rays])[:, None]).astype(np.int64)
+        cc = np.rint(centre_c + ahead * np.cos(angles[rays])[:, None]).astype(np.int64)
+        look = (ahead - at[:, None] <= span[:, None]) & (rr >= 0) & (rr < shape[0]) & (cc >= 0) & (cc < shape[1])
+        ahead_codes = np.full(rr.shape, PASS, dtype=np.int64)
+        ahead_codes[look] = classify(rr[look], cc[look])
+        outcome[rays[(ahead_codes == BELOW).any(axis=1)]] = BELOW
     judged = outcome != UNKNOWN
     if judged.sum() < MIN_JUDGED:
         return None
