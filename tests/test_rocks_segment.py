@@ -586,7 +586,11 @@ def test_a_rim_at_the_edge_of_a_drop_is_not_a_rock():
     assert sorted(best_label(r.mask, labels) for r in seg.rocks) == [1, 2, 3]
     assert not any((r.mask & rim).any() for r in seg.rocks)
     assert any("edge of a drop" in note for note in seg.notes)
-    kept = segment_rocks(rec, disparity_noise_px=0, max_ledge_fraction=1.0)  # the rule off: the rim is a 'rock'
+    # the rule off: the support test alone drops the rim too (its rays outward meet the drop, or the wall's
+    # face where it crosses the ground's level); both off, the rim is a 'rock'
+    alone = segment_rocks(rec, disparity_noise_px=0, max_ledge_fraction=1.0)
+    assert not any((r.mask & rim).sum() > 0.5 * r.mask.sum() for r in alone.rocks)
+    kept = segment_rocks(rec, disparity_noise_px=0, max_ledge_fraction=1.0, min_support_share=0)
     assert any((r.mask & rim).sum() > 0.5 * r.mask.sum() for r in kept.rocks)
 
 
