@@ -46,9 +46,14 @@ def support_share(mask: np.ndarray, offset: tuple[int, int], shape: tuple[int, i
     centre_r, centre_c = rows.mean() + offset[0], columns.mean() + offset[1]
     angles = np.arange(RAYS) * (2 * np.pi / RAYS)
     steps = np.arange(int(np.ceil(np.ptp(rows) + np.ptp(columns) + 2 + walk)) + 1)   # past the region's far end
-    r = np.rint(centre_r + steps[None, :] * np.sin(angles)[:, None]).astype(np.int64)   # (RAYS, S)
-    c = np.rint(centre_c + steps[None, :] * np.cos(angles)[:, None]).astype(np.int64)
-    in_image = (r >= 0) & (r < shape[0]) & (c >= 0) & (c < shape[1])
+
+    def along(at: np.ndarray, directions: np.ndarray):
+        """Pixels `at` (R, S) steps along `directions` (R,) from the centroid, and whether each is in the image."""
+        pr = np.rint(centre_r + at * np.sin(directions)[:, None]).astype(np.int64)
+        pc = np.rint(centre_c + at * np.cos(directions)[:, None]).astype(np.int64)
+        return pr, pc, (pr >= 0) & (pr < shape[0]) & (pc >= 0) & (pc < shape[1])
+
+    r, c, in_image = along(np.broadcast_to(steps, (RAYS, len(steps))), angles)   # (RAYS, S)
     local_r, local_c = r - offset[0], c - offset[1]
     in_window = (local_r >= 0) & (local_r < mask.shape[0]) & (local_c >= 0) & (local_c < mask.shape[1])
     inside = np.zeros(r.shape, dtype=bool)
@@ -65,9 +70,8 @@ def support_share(mask: np.ndarray, offset: tuple[int, int], shape: tuple[int, i
         at = first[rays]
         span = face_px(r[rays, at], c[rays, at])
         ahead = at[:, None] + np.arange(1, int(span.max()) + 1)[None, :]                 # (R, longest)
-        rr = np.rint(centre_r + ahead * np.sin(angles[rays])[:, None]).astype(np.int64)
-        cc = np.rint(centre_c + ahead * np.cos(angles[rays])[:, None]).astype(np.int64)
-        look = (ahead - at[:, None] <= span[:, None]) & (rr >= 0) & (rr < shape[0]) & (cc >= 0) & (cc < shape[1])
+        rr, cc, seen = along(ahead, angles[rays])
+        look = seen & (ahead - at[:, None] <= span[:, None])
         ahead_codes = np.full(rr.shape, PASS, dtype=np.int64)
         ahead_codes[look] = classify(rr[look], cc[look])
         outcome[rays[(ahead_codes == BELOW).any(axis=1)]] = BELOW
